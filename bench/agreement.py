@@ -84,7 +84,7 @@ def check(inst: Instance, objective: str, *, methods: tuple[str, ...] = EXACT,
 
     Returns (results by label, list of problems); no problem means agreement.
     """
-    from matap.bench import registry
+    from matap import methods as registry
     from matap.plan import evaluate
 
     res: dict[str, Any] = {}

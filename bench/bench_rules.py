@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
                     "report the fastest")
     ap.add_argument("--time-limit", type=float, default=None, help="for ls")
     args = ap.parse_args(argv)
-    from matap.bench import registry
+    from matap import methods as registry
 
     insts, label = load_instances(args.source, args.count, args.tickets, args.seed)
     sizes = np.array([i.n_tasks for i in insts])

@@ -39,7 +39,7 @@ def _instances(n: int, tickets: int, agents: dict, offset: int = 0):
 
 
 def _values(method: str, insts, objective: str, **kw) -> tuple[np.ndarray, float]:
-    from matap.bench import registry
+    from matap import methods as registry
 
     t0 = time.perf_counter()
     v = np.array([registry.solve(method, i, objective, **kw).value for i in insts])

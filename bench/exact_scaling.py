@@ -67,7 +67,7 @@ def gap_pct(value: float | None, bound: float | None) -> float | None:
 def run_one(n: int, seed: int, method: str, objective: str, time_limit: float,
             workers: int | None) -> dict[str, Any]:
     from matap import datacenter
-    from matap.bench import registry
+    from matap import methods as registry
 
     inst = datacenter.generate(n, agents=dict(AGENTS), seed=seed)
     opts: dict[str, Any] = {}

@@ -103,7 +103,7 @@ def plan_runs(small_limit: float, large_limit: float, mip_limit: float,
 
 
 def run_one(r: dict[str, Any]) -> dict[str, Any]:
-    from matap.bench import registry
+    from matap import methods as registry
     from matap.formulations import importers
     from matap.instance import Instance
 

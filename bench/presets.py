@@ -90,7 +90,7 @@ PAPER_TIMES = {20: (7, 8, 18), 40: (15, 17, 50), 60: (24, 27, 72), 80: (35, 40, 
 
 def _policy_available() -> bool:
     try:
-        from matap.bench import registry
+        from matap import methods as registry
 
         registry.get("policy")
         from matap.learned import inference  # noqa: F401

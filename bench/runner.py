@@ -61,7 +61,7 @@ def run_job(job: Job, inst: Instance) -> tuple[dict[str, Any], dict | None]:
 
     A method that fails is recorded as status ``unknown`` with the error's last line.
     """
-    from matap.bench import registry
+    from matap import methods as registry
 
     row: dict[str, Any] = {
         "instance": job.instance, "method": job.method, "objective": job.objective,

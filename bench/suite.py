@@ -35,7 +35,7 @@ def _load_dir(d: Path) -> dict[str, Path]:
 def _methods(text: str | None) -> list[str] | None:
     if text is None:
         return None
-    from . import registry
+    from matap import methods as registry
 
     ms = [m.strip() for m in text.split(",") if m.strip()]
     if not ms:

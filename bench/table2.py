@@ -196,7 +196,7 @@ def _execute(groups: list[Group], workers: int) -> Iterator[list[dict[str, Any]]
 def _methods(args) -> dict[str, list[str]]:
     objectives = OBJECTIVES if args.objective is None else (args.objective,)
     if args.methods:
-        from . import registry
+        from matap import methods as registry
 
         ms = [m.strip() for m in args.methods.split(",") if m.strip()]
         if not ms:
@@ -300,7 +300,7 @@ def _bar(total: int, initial: int, enabled: bool):
 def rule_check(sets: dict[str, dict[str, Path]], path: Path) -> list[dict[str, Any]]:
     """FCFS, SPT and LPT on the estimates of every instance, both objectives (``rules.csv``);
     reused from ``path`` where present."""
-    from matap.bench import registry
+    from matap import methods as registry
     from matap.instance import Instance
 
     have: dict[tuple[str, str, str], dict[str, Any]] = {}

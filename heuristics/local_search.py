@@ -734,7 +734,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
 
     The rules start as their priority list with earliest agents; greedy as its plan (exact
     representation or earliest-agent decode of its order, whichever is better). ``start``
-    names another registered method (``matap.bench.registry``) to start from its plan instead
+    names another registered method (``matap.methods``) to start from its plan instead
     (e.g. ``cpsat`` or ``policy``: ``ls`` as a polish step); it gets half the time budget.
     ``time_limit`` (default 2 s when ``iterations`` is not given either) covers the whole call,
     the starting constructions included. Status ``feasible`` (``infeasible`` with no plan when
@@ -759,7 +759,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
                       "feasible", time.perf_counter() - t0, {"start": None})
     starts: list[tuple[Solution, str]] = []
     if start is not None:
-        from matap.bench import registry
+        from matap import methods as registry
 
         budget = None if deadline == float("inf") else (deadline - time.perf_counter()) / 2
         res = registry.solve(start, inst, objective, time_limit=budget, seed=seed)

@@ -271,7 +271,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 def registry_solver(method: str, *, time_limit: float | None = None, seed: int = 0,
                     **options: Any) -> Solver:
     """A solver calling ``registry.solve(method, ...)``; raises RuntimeError without a plan."""
-    from matap.bench import registry
+    from matap import methods as registry
 
     registry.get(method)  # unknown method: MatapInputError now
 

@@ -87,7 +87,7 @@ def test_killed_run_resumes(instances, tmp_path):
     script = textwrap.dedent(f"""
         import sys
         sys.path.insert(0, {str(HERE)!r})
-        from matap.bench import registry
+        from matap import methods as registry
         registry.METHODS["slow"] = "fake_methods:slow_fcfs"
         from matap.bench.runner import Job, Runner
         from matap.instance import Instance

@@ -6,7 +6,7 @@ import pytest
 from conftest import EXAMPLES
 from oracles import brute_force_optimum
 
-from matap.bench import registry
+from matap import methods as registry
 from matap.formulations.enum import solve
 from matap.instance import Instance
 from matap.plan import evaluate

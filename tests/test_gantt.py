@@ -9,7 +9,7 @@ import sys
 import matplotlib.image as mpimg
 
 from matap import datacenter as dc
-from matap.bench import registry
+from matap import methods as registry
 from matap.cli import main
 
 

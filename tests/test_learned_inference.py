@@ -12,7 +12,7 @@ import pytest
 torch = pytest.importorskip("torch")
 torch.set_num_threads(1)  # the CPU is shared; small tensors gain nothing from threads
 
-from matap.bench import registry  # noqa: E402
+from matap import methods as registry  # noqa: E402
 from matap.datacenter import generate  # noqa: E402
 from matap.learned.inference import default_checkpoint, get_model, solve_many  # noqa: E402
 from matap.plan import evaluate  # noqa: E402

@@ -193,7 +193,7 @@ def test_every_method_on_a_datacenter_instance(method, objective):
     """Through the registry, which re-scores the plan with the evaluator (and raises on an
     infeasible one)."""
     datacenter = pytest.importorskip("matap.datacenter")
-    from matap.bench import registry
+    from matap import methods as registry
 
     inst = datacenter.generate(8, seed=2)
     opts = {"iterations": 150, "check": True} if method == "ls" else {}

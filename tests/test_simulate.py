@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from matap import datacenter as dc
-from matap.bench import registry
+from matap import methods as registry
 from matap.cli import main
 from matap.errors import MatapInputError
 from matap.instance import Instance

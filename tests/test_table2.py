@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from matap import datacenter as dc
-from matap.bench import registry, table2
+from matap import methods as registry
+from matap.bench import table2
 from matap.cli import main
 from matap.errors import MatapInputError
 from matap.instance import Instance

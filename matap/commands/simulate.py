@@ -49,7 +49,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from matap.bench import registry
+    from matap import methods as registry
     from matap.commands._common import emit_json, positive_float
     from matap.errors import MatapInputError
     from matap.instance import Instance

@@ -22,7 +22,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from matap.bench import registry
+    from matap import methods as registry
     from matap.commands._common import emit_json, positive_float
     from matap.instance import Instance
     from matap.mdp import check_objective
