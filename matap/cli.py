@@ -1,4 +1,4 @@
-"""The ``matap`` command line (shared/spec/cli.md).
+"""The ``matap`` command line (the commands: README.md; the files: docs/formats.md).
 
 Each command lives in its own module under :mod:`matap.commands` with ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``; this file only discovers and dispatches them.

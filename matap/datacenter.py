@@ -1,4 +1,4 @@
-"""The data-center instance generator (shared/spec/datacenter.md, paper section 5.1).
+"""The data-center instance generator (docs/datacenter.md, paper section 5.1).
 
 A parametrised, documented stand-in for the paper's private simulator of NAVER's GAK Sejong data
 center. Every default is a field of :class:`DatacenterParams`, marked [S] sourced, [D] derived

@@ -12,7 +12,7 @@ class MatapInputError(ValueError):
 
 
 class FormatError(MatapInputError):
-    """A file that breaks ``matap-instance/1`` or ``matap-plan/1`` (formats.md).
+    """A file that breaks ``matap-instance/1`` or ``matap-plan/1`` (docs/formats.md).
 
     Parameters
     ----------

@@ -2,7 +2,7 @@
 
 Every method works on :class:`Instance`, whose data are read-only numpy arrays indexed by task,
 agent and skill position (the order of the file). :func:`Instance.from_dict` checks every rule
-of formats.md and raises :class:`~matap.errors.FormatError` with one line naming the key.
+of docs/formats.md and raises :class:`~matap.errors.FormatError` with one line naming the key.
 """
 
 from __future__ import annotations
@@ -223,7 +223,7 @@ class Instance:
         Raises
         ------
         FormatError
-            On the first rule of formats.md that the document breaks, naming the key.
+            On the first rule of docs/formats.md that the document breaks, naming the key.
         """
         _object(d, "instance")
         _no_extra(d, _TOP_KEYS, "")

@@ -1,4 +1,4 @@
-"""Reading and writing JSON documents, gzip-compressed or not (formats.md)."""
+"""Reading and writing JSON documents, gzip-compressed or not (docs/formats.md)."""
 
 from __future__ import annotations
 

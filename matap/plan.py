@@ -109,7 +109,7 @@ class Schedule:
 
     ``feasible`` is False with ``reason`` set when the plan has no schedule; otherwise ``start``
     and ``end`` hold y_v and z_v per task index, ``agents[v]`` the agents of task v (one per
-    required skill, in skill order), and ``cmax``/``csum`` the objectives of formats.md (the
+    required skill, in skill order), and ``cmax``/``csum`` the objectives of docs/formats.md (the
     initial tasks included).
     """
 

@@ -203,7 +203,7 @@ class SimulationResult:
     ``start``/``end``: executed times per task; ``sequences``: each agent's executed tasks in
     order; ``decided_at[v]``: time of the (re-)plan under which task v started; ``planned``: the
     first plan's objective on the estimates; ``realized``: the objective of the executed times
-    (initial tasks included, as in formats.md).
+    (initial tasks included, as in docs/formats.md).
     """
 
     method: str
@@ -328,7 +328,7 @@ def stable_rule_solver(rule: str, reference: Instance) -> Solver:
 
 
 def objective_of(inst: Instance, end: np.ndarray, objective: str) -> float:
-    """C_sum or C_max of completion times ``end`` (initial tasks included, as in formats.md)."""
+    """C_sum or C_max of completion times ``end`` (initial tasks included, as in docs/formats.md)."""
     if objective == "csum":
         return float(np.sum(end) + inst.ready.sum())
     return max(float(np.max(end)) if len(end) else 0.0,

@@ -1,4 +1,4 @@
-"""True times around an instance's estimates (shared/spec/datacenter.md, "Uncertainty").
+"""True times around an instance's estimates (docs/datacenter.md, "Uncertainty").
 
 :func:`realize` draws one realization: every duration and transfer time of the instance is an
 estimate, and the true value is the estimate times a mean-1 lognormal multiplier,

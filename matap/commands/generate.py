@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 NAME = "generate"
-HELP = "data-center instances (shared/spec/datacenter.md): one file, or K seeds into a folder"
+HELP = "data-center instances (docs/datacenter.md): one file, or K seeds into a folder"
 ORDER = 40
 
 

@@ -32,7 +32,7 @@ def run(args) -> int:
         doc = importers.from_tsplib(args.file, closing=args.closing)
     else:
         doc = importers.from_vallada_ruiz(args.file)
-    inst = Instance.from_dict(doc)  # the importers' output obeys formats.md
+    inst = Instance.from_dict(doc)  # the importers' output obeys docs/formats.md
     inst.save(args.out)
     if args.json:
         emit_json({"instance": args.out, "name": inst.name, "tasks": inst.n_tasks,

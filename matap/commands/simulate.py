@@ -19,7 +19,7 @@ def add_arguments(p) -> None:
     p.add_argument("--objective", required=True, help="cmax or csum")
     p.add_argument("--variance", default="high",
                    help="low or high: spread of the true times around the estimates "
-                        "(shared/spec/datacenter.md; default high)")
+                        "(docs/datacenter.md; default high)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--replan-threshold", type=float, default=None, metavar="T",
                    help="re-plan when a finished task's completion deviates from the plan by more "

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 NAME = "validate"
-HELP = "check an instance file (or a plan file, with --instance) against formats.md"
+HELP = "check an instance file (or a plan file, with --instance) against docs/formats.md"
 ORDER = 10
 
 
