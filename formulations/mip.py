@@ -54,6 +54,7 @@ import pulp
 
 from matap.instance import Instance
 from matap.mdp import InfeasibleInstance, check_objective
+from matap.methods import MIN_SOLVER_TIME
 from matap.plan import Plan, evaluate
 from matap.result import Result
 
@@ -111,6 +112,8 @@ def build(
     upper_bound: tuple[Plan, float] | None | bool = True,
     symmetry: bool = True,
     name: str | None = None,
+    paper_form: bool = False,
+    objective_constant: bool = False,
 ) -> MipModel:
     """Build the MIP of ``inst`` for ``objective`` (cmax or csum).
 
@@ -121,11 +124,22 @@ def build(
         warm start; a ``(plan, value)`` pair: use that; ``False``/None: the safe horizon only.
     symmetry
         Add the ``sym_`` rows for interchangeable agents.
+    paper_form
+        Only the paper's model: (a)-(e), the path rows and the ``o_`` rows (without which a
+        circular wait through zero-length arcs would pass); no valid inequalities (``v_``),
+        no ``sym_`` rows, no heuristic upper bound (``upper_bound`` and ``symmetry`` ignored).
+    objective_constant
+        Put the objective's constant (csum: the sum of the ready times) into the model as the
+        fixed variable ``ready_sum``, so that a solver reading an exported file reports matap's
+        value (LP and MPS files drop a constant term). For cmax the constant is the lower bound
+        of ``C`` (the largest ready time), which files keep.
 
     Every optimal plan of the instance is a solution of the model (the windows only exclude
     plans worse than the upper bound).
     """
     check_objective(objective)
+    if paper_form:
+        upper_bound, symmetry = False, False
     td = C.TimeData.of(inst)
     T, A = inst.n_tasks, inst.n_agents
     arcs = C.arc_structure(inst)
@@ -175,6 +189,8 @@ def build(
         prob += cm
         for v in range(T):
             prob += cm >= z[v], uniq(f"cmax_{tname[v]}")
+    elif objective_constant:
+        prob += pulp.lpSum(z) + _var(prob, uniq("ready_sum"), const, const)
     else:
         prob += pulp.lpSum(z) + const
     # (a)
@@ -258,7 +274,7 @@ def build(
                      uniq(f"o_{sname[s]}_{tname[u]}_{tname[v]}"))
     # valid inequalities: the work of each skill (see _common.SkillLoad)
     n_valid = 0
-    for ld in C.skill_loads(inst, arcs, td, es):
+    for ld in [] if paper_form else C.skill_loads(inst, arcs, td, es):
         if objective == "csum":
             lb = ld.csum_bound()
             if lb > float((es[ld.tasks] + td.duration[ld.tasks]).sum()) + 1e-9:
@@ -270,7 +286,7 @@ def build(
             if lb > cm.lowBound + 1e-9:
                 cm.lowBound = lb
                 n_valid += 1
-    if objective == "cmax":  # each agent works its path from its ready time
+    if objective == "cmax" and not paper_form:  # each agent works its path from its ready time
         for a in range(A):
             terms = []
             for (u, v), var in x[a].items():
@@ -295,7 +311,7 @@ def build(
                 n_sym += 1
     m = MipModel(prob, x, objective, const, ub_plan, ub,
                  {"big_m_rows": n_big_m, "order_rows": n_order, "symmetry_rows": n_sym,
-                  "valid_rows": n_valid,
+                  "valid_rows": n_valid, "paper_form": paper_form,
                   "arcs": int(sum(len(xa) for xa in x)), "upper_bound": ub})
     if ub_plan is not None:
         _set_start(m, inst, C.canonical_plan(inst, ub_plan) if symmetry else ub_plan, td)
@@ -358,7 +374,7 @@ def _cbc_bound(log: str) -> tuple[float | None, float | None, str]:
 
 def _solve(inst: Instance, objective: str, solver: str, *, time_limit: float | None,
            seed: int, threads: int | None = None, msg: bool = False, precheck: bool = True,
-           symmetry: bool = True, **_: Any) -> Result:
+           symmetry: bool = True, hint: str | Plan | None = None, **_: Any) -> Result:
     check_objective(objective)
     method = "mip" if solver == "cbc" else "mip-highs"
     t0 = time.perf_counter()
@@ -366,9 +382,10 @@ def _solve(inst: Instance, objective: str, solver: str, *, time_limit: float | N
     if triv is not None:
         return triv
     ub: tuple[Plan, float] | bool = False
-    if precheck:
+    if precheck or hint is not None:
         try:
-            plan0, val0, _ = C.upper_bound_plan(inst, objective)
+            plan0, val0, _ = C.start_plan(inst, objective, hint,
+                                          time_limit=C.hint_time(time_limit), seed=seed)
             ub = (plan0, val0)
         except InfeasibleInstance:
             return C.infeasible_result(method, objective, t0, source="completability search")
@@ -378,7 +395,8 @@ def _solve(inst: Instance, objective: str, solver: str, *, time_limit: float | N
         return C.infeasible_result(method, objective, t0, source=f"model structure: {e}")
     remaining = None
     if time_limit is not None:
-        remaining = max(1.0, time_limit - (time.perf_counter() - t0))
+        # the limit covers the whole call (matap.methods); the solver gets what is left of it
+        remaining = max(MIN_SOLVER_TIME, time_limit - (time.perf_counter() - t0))
     bound: float | None = None
     extra: dict[str, Any] = dict(m.info)
     if solver == "cbc":
@@ -455,13 +473,18 @@ def _solve(inst: Instance, objective: str, solver: str, *, time_limit: float | N
 
 
 def solve_cbc(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
-              **options: Any) -> Result:
+              threads: int | None = None, msg: bool = False, precheck: bool = True,
+              symmetry: bool = True, hint: str | Plan | None = None) -> Result:
     """Solve with CBC (bundled with PuLP). Options: ``threads``, ``precheck`` (default True:
-    run the exact completability test and a quick heuristic first), ``symmetry``."""
-    return _solve(inst, objective, "cbc", time_limit=time_limit, seed=seed, **options)
+    run the exact completability test and a quick heuristic first), ``symmetry``, ``hint``
+    (the warm start: a registered method's name or a plan, as for ``cpsat``)."""
+    return _solve(inst, objective, "cbc", time_limit=time_limit, seed=seed, threads=threads,
+                  msg=msg, precheck=precheck, symmetry=symmetry, hint=hint)
 
 
 def solve_highs(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
-                **options: Any) -> Result:
+                threads: int | None = None, msg: bool = False, precheck: bool = True,
+                symmetry: bool = True, hint: str | Plan | None = None) -> Result:
     """Solve with HiGHS (highspy through PuLP); same options as :func:`solve_cbc`."""
-    return _solve(inst, objective, "highs", time_limit=time_limit, seed=seed, **options)
+    return _solve(inst, objective, "highs", time_limit=time_limit, seed=seed, threads=threads,
+                  msg=msg, precheck=precheck, symmetry=symmetry, hint=hint)

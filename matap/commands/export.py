@@ -1,4 +1,8 @@
-"""matap export INSTANCE --objective cmax|csum [--format lp|mps] --out FILE"""
+"""matap export INSTANCE --objective cmax|csum [--format lp|mps] [--paper-form] [--upper-bound]
+--out FILE
+
+The file holds the objective's constant (``ready_sum``, csum), so any LP/MIP solver reading it
+reports matap's value; docs/formulation.md ("Exporting the model") says what each row adds."""
 
 from __future__ import annotations
 
@@ -12,8 +16,15 @@ def add_arguments(p) -> None:
     p.add_argument("--objective", required=True, help="cmax or csum")
     p.add_argument("--format", default=None, help="lp (default, readable) or mps")
     p.add_argument("--out", required=True, help="model file to write")
+    p.add_argument("--paper-form", action="store_true",
+                   help="only the paper's constraints (a)-(e) (with the path and no-circular-wait "
+                        "rows): no valid inequalities, no symmetry rows, no heuristic bound")
+    p.add_argument("--upper-bound", action="store_true",
+                   help="tighten the big-M values and the variable bounds with a quick heuristic "
+                        "plan's value (default: the safe horizon, no heuristic in the file)")
     p.add_argument("--no-upper-bound", action="store_true",
-                   help="big-M values from the safe horizon instead of a heuristic plan's value")
+                   help="the default since the file no longer carries a heuristic bound unless "
+                        "--upper-bound asks; kept for old scripts")
     p.add_argument("--no-symmetry", action="store_true", help="leave out the sym_ rows")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -25,6 +36,9 @@ def run(args) -> int:
     from matap.mdp import InfeasibleInstance, check_objective
 
     check_objective(args.objective)
+    if args.upper_bound and (args.no_upper_bound or args.paper_form):
+        other = "--paper-form" if args.paper_form else "--no-upper-bound"
+        raise MatapInputError(f"--upper-bound: cannot be combined with {other}")
     fmt = args.format or ("mps" if str(args.out).endswith(".mps") else "lp")
     if fmt not in ("lp", "mps"):
         raise MatapInputError(f"--format: must be lp or mps, got {fmt!r}")
@@ -32,8 +46,9 @@ def run(args) -> int:
     from matap.formulations import mip
 
     try:
-        m = mip.build(inst, args.objective, upper_bound=not args.no_upper_bound,
-                      symmetry=not args.no_symmetry)
+        m = mip.build(inst, args.objective, upper_bound=bool(args.upper_bound),
+                      symmetry=not args.no_symmetry, paper_form=args.paper_form,
+                      objective_constant=True)
     except InfeasibleInstance as e:
         raise MatapInputError(f"{args.instance}: the instance has no feasible plan ({e})") from None
     if fmt == "mps":
@@ -41,7 +56,7 @@ def run(args) -> int:
     else:
         m.prob.writeLP(args.out)
     info = {"model": args.out, "format": fmt, "variables": m.prob.numVariables(),
-            "constraints": m.prob.numConstraints(), **m.info}
+            "constraints": m.prob.numConstraints(), "objective_constant": m.const, **m.info}
     if args.json:
         emit_json(info)
     else:
