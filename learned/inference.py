@@ -72,7 +72,9 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
     instance plus the greedy one, the best kept (method ``policy-sample``). Status
     ``feasible`` (``infeasible`` without plan when an instance has no feasible plan,
     ``unknown`` when the completability search of the safe mode could not decide).
-    ``time_s`` of each result is its share of the batch's wall time. ``reencode``: run the
+    ``time_s`` of each result is its share of the batch's wall time. A plan is a function of
+    (instance, ``seed``, checkpoint) alone: the same whatever the batch, its order, its
+    padding or ``max_rows`` (:func:`matap.learned.rollout.construct`). ``reencode``: run the
     backbone every k steps (default: the checkpoint's configuration). ``temperature``: of the
     sampled constructions (at 1.0 the samples are much worse than the greedy plan; 0.3 gave
     the best of 1.0 / 0.3 / 0.1 on 8 instances, see ``reports/policy.md``).
@@ -120,19 +122,19 @@ def _solve_many(instances: Sequence[Instance], objective: str,
                             {"reason": str(e)})
             continue
         ok.append(i)
-    gen = torch.Generator(device=dev).manual_seed(int(seed))
     per = 1 if samples is None else samples
     chunk = max(1, max_rows // per)
     for c in range(0, len(ok), chunk):
         idx = ok[c : c + chunk]
         insts = [instances[i] for i in idx]
         t0 = time.perf_counter()
-        env = construct(model, insts, greedy=True, generator=gen, device=dev, reencode=reencode)
+        env = construct(model, insts, greedy=True, seed=seed, device=dev, reencode=reencode)
         plans = env.plans()
         vals = env.objective(objective).cpu().numpy()
         if samples is not None:
-            envs = construct(model, insts, repeat=samples, greedy=False, generator=gen,
-                             device=dev, reencode=reencode, temperature=temperature)
+            envs = construct(model, insts, repeat=samples, greedy=False, seed=seed,
+                             key_offset=1, device=dev, reencode=reencode,
+                             temperature=temperature)
             sv = envs.objective(objective).cpu().numpy().reshape(len(insts), samples)
             splans = envs.plans()
         dt = (time.perf_counter() - t0) / len(insts)
@@ -155,18 +157,17 @@ def _solve_many(instances: Sequence[Instance], objective: str,
 
 
 def solve_greedy(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
-                 checkpoint: str | Path | None = None, samples: int | None = None,
-                 **options: object) -> Result:
+                 checkpoint: str | Path | None = None, samples: int | None = None) -> Result:
     """``policy``: greedy decoding with the checkpoint (``time_limit``/``samples`` unused)."""
     return solve_many([inst], objective, checkpoint=checkpoint, seed=seed)[0]
 
 
 def solve_sample(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
                  checkpoint: str | Path | None = None, samples: int | None = None,
-                 **options: object) -> Result:
+                 temperature: float | None = None) -> Result:
     """``policy-sample``: the best of the greedy plan and ``samples`` (default 16) sampled ones
     (option ``temperature``, default :data:`DEFAULT_TEMPERATURE`)."""
     k = DEFAULT_SAMPLES if samples is None else int(samples)
-    temp = float(options.get("temperature", DEFAULT_TEMPERATURE))  # type: ignore[arg-type]
+    temp = DEFAULT_TEMPERATURE if temperature is None else float(temperature)
     return solve_many([inst], objective, checkpoint=checkpoint, samples=k, seed=seed,
                       temperature=temp)[0]

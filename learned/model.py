@@ -206,16 +206,22 @@ class PolicyNet(nn.Module):
     def backbone(self, task_x: torch.Tensor, agent_x: torch.Tensor, at_x: torch.Tensor,
                  tt_x: torch.Tensor | None, tmask: torch.Tensor, amask: torch.Tensor,
                  generator: torch.Generator | None = None,
-                 tt_cached: tuple[torch.Tensor, list] | None = None
+                 tt_cached: tuple[torch.Tensor, list] | None = None,
+                 ids: tuple[torch.Tensor, torch.Tensor] | None = None
                  ) -> tuple[torch.Tensor, torch.Tensor]:
         """Final task (B, T, D) and agent (B, A, D) embeddings of the graph. ``tt_cached``:
         the task-task edge embeddings and per-layer edge biases already computed (then
-        ``tt_x`` is unused)."""
+        ``tt_x`` is unused). ``ids``: the random node ids in (0, 1) of the tasks (B, T) and
+        agents (B, A) (inference: per row, independent of the batch, :mod:`.rng`); None:
+        drawn from ``generator`` (training)."""
         ht = self.node_shared(torch.relu(self.task_in(task_x)))
         ha = self.node_shared(torch.relu(self.agent_in(agent_x)))
         if self.cfg.random_ids:
             B, T, _ = ht.shape
-            u = torch.rand(B, T + ha.shape[1], 1, generator=generator, device=ht.device)
+            if ids is None:
+                u = torch.rand(B, T + ha.shape[1], 1, generator=generator, device=ht.device)
+            else:
+                u = torch.cat([ids[0], ids[1]], dim=1)[:, :, None]
             rid = self.rand_id(u.to(ht.dtype))
             ht = ht + rid[:, :T]
             ha = ha + rid[:, T:]
@@ -238,10 +244,13 @@ class PolicyNet(nn.Module):
 
     def encode(self, obs, tt_static: torch.Tensor, inst_of: torch.Tensor,
                generator: torch.Generator | None = None,
-               cache: tuple[torch.Tensor, list] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+               cache: tuple[torch.Tensor, list] | None = None,
+               ids: tuple[torch.Tensor, torch.Tensor] | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor]:
         """Backbone over the remaining tasks only (compacted, then scattered back to (B, T, D)).
         ``cache``: :meth:`tt_cache` of ``tt_static`` (inference: computed once per
-        construction)."""
+        construction). ``ids``: random node ids of every task (B, T) and agent (B, A) in the
+        instance's own indexing (see :meth:`backbone`)."""
         tm = obs.task_mask
         B, T = tm.shape
         n = int(tm.sum(1).max()) if B else 0
@@ -263,7 +272,10 @@ class PolicyNet(nn.Module):
             j0, j1 = inst_of[:, None, None, None], hh[None, :, None, None]
             j2, j3 = idx[:, None, :, None], idx[:, None, None, :]
             tc = (z[i0, i1, i2], [None if b is None else b[j0, j1, j2, j3] for b in biases])
-        ht_c, ha = self.backbone(tx, obs.agent_x, atx, ttx, keep, obs.agent_mask, generator, tc)
+        if ids is not None:
+            ids = (torch.gather(ids[0], 1, idx), ids[1])
+        ht_c, ha = self.backbone(tx, obs.agent_x, atx, ttx, keep, obs.agent_mask, generator, tc,
+                                 ids)
         ht = ht_c.new_zeros(B, T, ht_c.shape[2])
         ht = ht.scatter(1, idx[:, :, None].expand(-1, -1, ht_c.shape[2]), ht_c)
         return ht, ha

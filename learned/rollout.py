@@ -11,20 +11,11 @@ from matap.instance import Instance
 from .env import BatchedEnv
 from .features import observe, tt_features
 from .model import PolicyNet, agent_log_probs
-
-
-def _sample(logp: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
-    """One index per row of (R, N) log-probabilities (masked entries have probability 0)."""
-    p = torch.softmax(logp, dim=1)
-    p = torch.nan_to_num(p, nan=0.0)
-    bad = p.sum(1) <= 0
-    if bool(bad.any()):
-        p[bad] = 1.0
-    return torch.multinomial(p, 1, generator=generator).squeeze(1)
+from .rng import SKILL_STRIDE, STREAM_AGENT, STREAM_IDS, STREAM_TASK, gumbel, row_keys, uniform
 
 
 def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 1,
-              greedy: bool = True, generator: torch.Generator | None = None,
+              greedy: bool = True, seed: int = 0, key_offset: int = 0,
               reencode: int | None = None, device: str | torch.device = "cpu",
               temperature: float = 1.0) -> BatchedEnv:
     """Build one plan per row (``repeat`` rows per instance) with ``model``; returns the
@@ -33,10 +24,21 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     The backbone is re-run every ``reencode`` steps (default: the model's configuration); the
     decoder always sees the current features. Masks come from the env, so every row ends with a
     feasible plan (safe mode). Sampling divides the logits by ``temperature``.
+
+    Reproducibility: every random number a row uses (its node ids at every backbone pass, its
+    sampled tasks and agents: Gumbel arg max) comes from :mod:`.rng`, keyed by (``seed``, the
+    instance's content, the row's sample index ``key_offset + j``) and indexed by the
+    construction step and the task / agent index *in its instance*; so the plan of a row does
+    not depend on the other instances of the batch, their order or the padding.
     """
     k = max(1, int(reencode or model.cfg.reencode))
     env = BatchedEnv(instances, repeat=repeat, safe=True, device=device)
+    keys = row_keys(instances, seed, repeat, key_offset, env.device)
     tt = tt_features(env)
+    dv = env.device
+    t_idx = torch.arange(env.T, device=dv)
+    a_idx = torch.arange(env.A, device=dv)
+    sa_idx = (torch.arange(env.S, device=dv)[:, None] * SKILL_STRIDE + a_idx[None, :]).view(-1)
     step = 0
     ht = ha = None
     with torch.inference_mode():
@@ -44,20 +46,26 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
         while not env.all_done:
             obs = observe(env)
             if step % k == 0 or ht is None:
-                ht, ha = model.encode(obs, tt, env.inst_of, generator, cache)
+                ids = None
+                if model.cfg.random_ids:
+                    ids = (uniform(keys, step, STREAM_IDS, 2 * t_idx),
+                           uniform(keys, step, STREAM_IDS, 2 * a_idx + 1))
+                ht, ha = model.encode(obs, tt, env.inst_of, cache=cache, ids=ids)
             tl = model.task_logits(ht, obs)
             if greedy:
                 t = tl.argmax(dim=1)
             else:
-                t = _sample(torch.log_softmax(tl / temperature, dim=1), generator)
+                g = gumbel(keys, step, STREAM_TASK, t_idx)
+                t = (torch.log_softmax(tl / temperature, dim=1) + g).masked_fill(
+                    ~obs.valid, -torch.inf).argmax(dim=1)
             cm = env.agent_choice_mask(t)
             al = model.agent_logits(ha, ht, obs, t)
             lp = agent_log_probs(al if greedy else al / temperature, cm)  # (B, S, A)
-            if greedy:
-                a = lp.argmax(dim=2)
-            else:
+            if not greedy:
                 B, S, A = lp.shape
-                a = _sample(lp.reshape(B * S, A), generator).view(B, S)
+                g = gumbel(keys, step, STREAM_AGENT, sa_idx).view(B, S, A)
+                lp = (lp + g).masked_fill(~cm, -torch.inf)
+            a = lp.argmax(dim=2)
             agents = torch.where(cm.any(dim=2), a, -1)
             env.step(t, agents)
             step += 1

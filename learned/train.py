@@ -89,6 +89,7 @@ class TrainConfig:
     seed: int = 0
     threads: int = 2
     device: str = "cpu"
+    init: str = ""  # start from the weights of this checkpoint (fine-tuning); "" from scratch
 
 
 # ---------------------------------------------------------------------------------- teachers
@@ -320,6 +321,15 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         np.random.set_state(ck["rng"]["numpy"])
         random.setstate(ck["rng"]["python"])
         log(f"resumed from {ckpt} at step {state['step']}, round {state['round']}")
+    elif cfg.init:
+        init_model, _ = load_model(cfg.init, dev)
+        if init_model.cfg.to_dict() != mcfg.to_dict():
+            from matap.errors import MatapInputError
+
+            raise MatapInputError(f"--init: {cfg.init!r} has model configuration "
+                                  f"{init_model.cfg.to_dict()}, this run {mcfg.to_dict()}")
+        model.load_state_dict(init_model.state_dict())
+        log(f"initialised from {cfg.init}")
     gen = torch.Generator(device=dev).manual_seed(cfg.seed * 7919 + state["step"])
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
 
@@ -431,8 +441,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         seeds_r = [SELF_SEED0 + r * cfg.self_instances + i for i in range(cfg.self_instances)]
         insts = make_instances(seeds_r, cfg.tickets, cfg.agents)
         model.eval()
-        env = construct(model, insts, repeat=cfg.samples, greedy=False, generator=gen,
-                        temperature=cfg.temperature)
+        env = construct(model, insts, repeat=cfg.samples, greedy=False,
+                        seed=cfg.seed * 1_000_003 + r, temperature=cfg.temperature)
         model.train()
         vals = env.objective(cfg.objective).view(len(insts), cfg.samples)
         best = vals.argmin(1)

@@ -102,3 +102,47 @@ def test_infeasible_and_non_trivially_safe_instances() -> None:
     assert res[0].status == "infeasible" and res[0].plan is None
     for inst, r in zip(unsafe, res[1:], strict=True):  # the mirror State's safe mask is used
         assert r.status == "feasible" and evaluate(inst, r.plan).feasible
+
+
+def _seqs(results) -> list[list[list[int]]]:
+    """The task sequence of every agent of every result (exact comparison of plans)."""
+    return [[[int(t) for t in q] for q in r.plan.sequences] for r in results]
+
+
+@pytest.mark.parametrize("objective", ["csum", "cmax"])
+def test_plans_do_not_depend_on_the_batch(objective: str) -> None:
+    """A plan is a function of (instance, seed, checkpoint): batched, one by one, the batch
+    reversed and split into small chunks give exactly the same task/agent sequences, for greedy
+    decoding and for sampling, on random instances of mixed shapes (padding: 2 to 9 tasks, 1
+    to 4 agents per skill, chains on one or several skills, initial ``next``, agent-specific
+    transfers, integer times with ties) and data-center instances of several sizes."""
+    import random
+
+    from matap.mdp import FeasibilityUnknown, InfeasibleInstance, State
+    from matap.randgen import random_instance
+
+    rnd = random.Random(1234)
+    insts = []
+    while len(insts) < 8:
+        inst = random_instance(rnd.randrange(10**6), n_tasks=(2, 9), n_skills=4,
+                               agents_per_skill=(1, 4), chain_skills=rnd.choice(["one", "any"]))
+        try:
+            State(inst, safe=True)
+        except (InfeasibleInstance, FeasibilityUnknown):
+            continue
+        insts.append(inst)
+    insts += [generate(n, seed=rnd.randrange(10**6), agents=ag) for n, ag in (
+        (3, {"DR": 2, "HW": 1, "WR": 1, "WS": 1}), (8, None), (5, {"DR": 4, "HW": 3, "WR": 2,
+                                                                     "WS": 1}))]
+    rnd.shuffle(insts)
+    for samples in (None, 3):
+        kw = dict(samples=samples, seed=7)
+        batch = solve_many(insts, objective, **kw)
+        alone = [solve_many([i], objective, **kw)[0] for i in insts]
+        rev = solve_many(insts[::-1], objective, **kw)[::-1]
+        chunks = solve_many(insts, objective, max_rows=2 * (samples or 1), **kw)
+        assert _seqs(batch) == _seqs(alone) == _seqs(rev) == _seqs(chunks)
+        assert [r.value for r in batch] == [r.value for r in alone]
+    # the seed is an input: another seed changes the random ids, hence (here) some sample
+    other = solve_many(insts, objective, samples=3, seed=8)
+    assert _seqs(other) != _seqs(solve_many(insts, objective, samples=3, seed=7))

@@ -112,7 +112,7 @@ def test_untrained_policy_builds_feasible_plans(greedy: bool) -> None:
     torch.manual_seed(2)
     m = PolicyNet(make_config("tiny", reencode=2)).eval()
     insts = [generate(6, seed=s, agents={"DR": 3, "HW": 2, "WR": 1, "WS": 1}) for s in range(3)]
-    env = construct(m, insts, repeat=2, greedy=greedy, generator=torch.Generator().manual_seed(0))
+    env = construct(m, insts, repeat=2, greedy=greedy, seed=0)
     plans = env.plans()
     vals = env.objective("csum").numpy()
     for b, p in enumerate(plans):

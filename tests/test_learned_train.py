@@ -89,7 +89,7 @@ def test_train_checkpoint_resume_and_inference(tmp_path) -> None:
     assert ck2["state"]["step"] == 5 and ck2["state"]["round"] == 2
     rows = list(csv.DictReader((out / "log.csv").open()))
     assert [r["phase"] for r in rows][-1] == "self" and len(rows) == 5
-    # inference with this checkpoint: feasible plans, batched == one by one
+    # inference with this checkpoint: feasible plans, batched == one by one (exact plans)
     model, _ = load_model(path)
     assert isinstance(model, PolicyNet)
     insts = [generate(3, agents=AG, seed=50 + s) for s in range(3)]
@@ -98,8 +98,17 @@ def test_train_checkpoint_resume_and_inference(tmp_path) -> None:
     for inst, r, rs in zip(insts, res, res_s, strict=True):
         assert r.status == "feasible" and evaluate(inst, r.plan).feasible
         assert rs.value <= r.value + 1e-9  # the greedy plan is one of the candidates
+    for samples in (None, 4):
+        batch = solve_many(insts, "csum", checkpoint=path, samples=samples)
+        alone = [solve_many([i], "csum", checkpoint=path, samples=samples)[0] for i in insts]
+        assert _seqs(batch) == _seqs(alone)
     with pytest.raises(MatapInputError):
         solve_many(insts, "csum", checkpoint=tmp_path / "missing.pt")
+
+
+def _seqs(results) -> list[list[list[int]]]:
+    """The task sequence of every agent of every result (exact comparison of plans)."""
+    return [[[int(t) for t in q] for q in r.plan.sequences] for r in results]
 
 
 def test_train_cli_runs_and_rejects_bad_flags(tmp_path, capsys) -> None:

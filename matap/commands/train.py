@@ -41,6 +41,8 @@ def add_arguments(p) -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--init", default="",
+                   help="start from the weights of this checkpoint (fine-tuning; same --model)")
     p.add_argument("--ship", default=None,
                    help="at the end, write the best checkpoint's slim form here (no optimiser)")
 
@@ -88,6 +90,7 @@ def run(args) -> int:
         polish_time=args.polish_time, temperature=args.temperature,
         round_steps=args.round_steps, val=args.val,
         val_every=args.val_every, seed=args.seed, threads=args.threads, device=device,
+        init=args.init,
     )
     command = ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py")) \
         else list(sys.argv)
