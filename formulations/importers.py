@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from matap.errors import FormatError
-from matap.instance import INSTANCE_FORMAT
+from matap.instance import INSTANCE_FORMAT, MAX_TIME
 
 # ---------------------------------------------------------------------------- TSPLIB 95
 
@@ -140,6 +140,9 @@ def read_tsplib(path: str | Path) -> dict[str, Any]:
             vals = [float(x) for x in line.split()]
         except ValueError:
             raise FormatError(str(p), f"cannot read line {line[:40]!r}") from None
+        if not all(math.isfinite(v) and abs(v) <= MAX_TIME for v in vals):
+            raise FormatError(str(p), f"line {line[:40]!r}: numbers must be finite and at most "
+                                      f"{MAX_TIME:g} in size")
         if section == "NODE_COORD_SECTION":
             if len(vals) < 3:
                 raise FormatError(str(p), f"NODE_COORD_SECTION line {line[:40]!r}")
@@ -172,8 +175,8 @@ def read_tsplib(path: str | Path) -> dict[str, Any]:
         raise FormatError(str(p), f"EDGE_WEIGHT_TYPE {ewt or 'missing'!r} is not supported")
     dist = np.asarray(dist, dtype=float)
     np.fill_diagonal(dist, 0.0)  # "infinite" placeholders on the diagonal are ignored
-    if not np.all(np.isfinite(dist)) or (dist < 0).any():
-        raise FormatError(str(p), "distances must be finite and >= 0")
+    if not np.all(np.isfinite(dist)) or (dist < 0).any() or (dist > MAX_TIME).any():
+        raise FormatError(str(p), f"distances must be finite, >= 0 and at most {MAX_TIME:g}")
     return {"name": head.get("NAME", p.stem).split()[0] if head.get("NAME") else p.stem,
             "type": typ, "dimension": n, "distance": dist}
 
@@ -259,10 +262,16 @@ def read_vallada_ruiz(path: str | Path) -> dict[str, Any]:
 
     def num() -> int:
         t = take()
+        if len(t) > 30:
+            raise FormatError(str(p), f"a number with {len(t)} characters ({t[:20]}...): "
+                                      f"times are at most {MAX_TIME:g}")
         try:
-            return int(t)
+            v = int(t)
         except ValueError:
             raise FormatError(str(p), f"expected an integer, got {t!r}") from None
+        if v > MAX_TIME:
+            raise FormatError(str(p), f"time {v} is larger than {MAX_TIME:g} (the largest time)")
+        return v
 
     n, m = num(), num()
     num()  # unused third number of line 1

@@ -49,9 +49,9 @@ C_sum, chosen on data-center instances). After ``restart_after`` iterations with
 improvement, the search restarts from the best solution with a few random moves applied (a
 kick). The best solution is returned, as judged by the evaluator.
 
-Budget: ``time_limit`` seconds and/or ``iterations`` candidate decodes, whichever ends first;
-when neither is given, 2 seconds. With ``iterations`` alone the search is deterministic for a
-given ``seed``.
+Budget: ``time_limit`` seconds, or ``iterations`` candidate decodes (iteration mode: the time
+limit is then ignored and the search is deterministic, bit for bit, for a given ``seed``); when
+neither is given, 2 seconds.
 """
 
 from __future__ import annotations
@@ -63,6 +63,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from matap.errors import MatapInputError
 from matap.instance import Instance
 from matap.mdp import DeadEnd, InfeasibleInstance, State, check_objective
 from matap.plan import Plan, evaluate
@@ -657,9 +658,15 @@ def _judge(inst: Instance, sol: Solution, objective: str) -> None:
 
 
 def _budget(time_limit: float | None, iterations: int | None) -> float:
-    if time_limit is None and iterations is None:
+    """The deadline: with ``iterations`` none (iteration mode: ``time_limit`` is ignored, so that
+    a run is reproducible bit for bit for a given seed, whatever the machine's speed)."""
+    if iterations is not None:
+        if iterations < 0:
+            raise MatapInputError(f"iterations: must be >= 0, got {iterations}")
+        return float("inf")
+    if time_limit is None:
         time_limit = DEFAULT_TIME
-    return time.perf_counter() + (time_limit if time_limit is not None else float("inf"))
+    return time.perf_counter() + time_limit
 
 
 def _starts_from_plan(srch: _Search, plan: Plan, label: str) -> list[tuple[Solution, str]]:
@@ -699,7 +706,8 @@ def polish(inst: Instance, plan: Plan, objective: str, *, time_limit: float | No
     plan
         A feasible plan (else ``ValueError``).
     time_limit, iterations
-        Budget (seconds, candidate decodes), whichever ends first; neither: 2 seconds.
+        Budget: seconds, or candidate decodes (iteration mode: the time limit is ignored);
+        neither: 2 seconds.
     seed
         Seed of the move choices.
     check

@@ -19,6 +19,9 @@ from .errors import FormatError
 from .jsonio import read_json, write_json
 
 INSTANCE_FORMAT = "matap-instance/1"
+MAX_TIME = 1e9
+"""The largest time value (duration, transfer, ready time) an instance may hold (docs/formats.md):
+every method computes sums of such values exactly enough, and nothing overflows."""
 _TOP_KEYS = {
     "format", "name", "time_unit", "skills", "agents", "tasks", "transfer", "agent_transfer",
     "initial_transfer", "precedence", "meta",
@@ -40,18 +43,26 @@ def _is_number(x: Any) -> bool:
 
 
 def _number(x: Any, where: str) -> float:
-    """A finite number >= 0 (JSON true/false are not numbers)."""
+    """A finite number in [0, MAX_TIME] (JSON true/false are not numbers)."""
     if not _is_number(x):
         raise FormatError(where, f"must be a number, got {_show(x)}")
-    v = float(x)
-    if not math.isfinite(v):
+    try:
+        v = float(x)
+    except OverflowError:
+        raise FormatError(where, f"must be at most {MAX_TIME:g}, got {_show(x)}") from None
+    if not math.isfinite(v) and not hasattr(x, "digits"):
         raise FormatError(where, f"must be finite, got {_show(x)}")
     if v < 0:
         raise FormatError(where, f"must be >= 0, got {_show(x)}")
+    if v > MAX_TIME:
+        raise FormatError(where, f"must be at most {MAX_TIME:g} (the largest time value), "
+                                 f"got {_show(x) if hasattr(x, 'digits') else format(v, 'g')}")
     return v
 
 
 def _show(x: Any) -> str:
+    if isinstance(x, int) and not isinstance(x, bool) and x.bit_length() > 160:
+        return f"a number with about {int(x.bit_length() * 0.30103) + 1} digits"
     s = repr(x) if not isinstance(x, str) else '"' + x + '"'
     if isinstance(x, bool):
         s = "true" if x else "false"
@@ -96,8 +107,11 @@ def _vector(x: Any, n: int, where: str) -> np.ndarray:
     for j, v in enumerate(x):
         if not _is_number(v):
             raise FormatError(f"{where}[{j}]", f"must be a number, got {_show(v)}")
-    arr = np.asarray(x, dtype=np.float64).reshape(n)
-    bad = ~np.isfinite(arr) | (arr < 0)
+    try:
+        arr = np.asarray(x, dtype=np.float64).reshape(n)
+    except OverflowError:
+        arr = np.array([_number(v, f"{where}[{j}]") for j, v in enumerate(x)], dtype=np.float64)
+    bad = ~np.isfinite(arr) | (arr < 0) | (arr > MAX_TIME)
     if bad.any():
         j = int(np.argmax(bad))
         _number(x[j], f"{where}[{j}]")

@@ -4,12 +4,23 @@ from __future__ import annotations
 
 import gzip
 import json
+import os
+import tempfile
+import zlib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .errors import FormatError
+from .errors import FormatError, MatapInputError
 
 _GZIP_MAGIC = b"\x1f\x8b"
+
+
+class OutputError(MatapInputError):
+    """An output path that cannot be written: one line naming it."""
+
+    def __init__(self, path: str | Path, message: str):
+        super().__init__(f"cannot write {str(path)!r}: {message}")
 
 
 def read_json(path: str | Path) -> dict[str, Any]:
@@ -32,7 +43,7 @@ def read_json(path: str | Path) -> dict[str, Any]:
     if raw[:2] == _GZIP_MAGIC:
         try:
             raw = gzip.decompress(raw)
-        except (OSError, EOFError) as e:
+        except (OSError, EOFError, zlib.error) as e:
             raise FormatError(str(p), f"broken gzip data ({e})") from None
     if not raw.strip():
         raise FormatError(str(p), "file is empty")
@@ -41,7 +52,7 @@ def read_json(path: str | Path) -> dict[str, Any]:
     except UnicodeDecodeError:
         raise FormatError(str(p), "not UTF-8 text") from None
     try:
-        doc = json.loads(text)
+        doc = json.loads(text, parse_int=_parse_int)
     except json.JSONDecodeError as e:
         raise FormatError(str(p), f"not valid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
     except RecursionError:
@@ -51,6 +62,30 @@ def read_json(path: str | Path) -> dict[str, Any]:
     return doc
 
 
+MAX_DIGITS = 300
+"""Integers in a JSON file with more digits than this are read as :class:`HugeNumber`."""
+
+
+class HugeNumber(float):
+    """An integer too long for a float (read as infinity): the validator names its key."""
+
+    digits: int
+
+    def __new__(cls, digits: int) -> HugeNumber:
+        obj = super().__new__(cls, float("inf"))
+        obj.digits = digits
+        return obj
+
+    def __repr__(self) -> str:
+        return f"a number with {self.digits} digits"
+
+
+def _parse_int(text: str) -> int | float:
+    if len(text) > MAX_DIGITS:
+        return HugeNumber(len(text.lstrip("-")))
+    return int(text)
+
+
 def _plain(obj: Any) -> Any:
     """json.dumps hook: numpy scalars and arrays become plain Python."""
     if hasattr(obj, "tolist"):
@@ -58,19 +93,92 @@ def _plain(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def check_output_path(path: str | Path) -> Path:
+    """``path`` as an output file that can be created: its parent folders are created, and a path
+    that is a folder, lies under a file, or is in a folder that cannot be written is refused.
+
+    Raises
+    ------
+    OutputError
+        One line naming the path and what is wrong.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise OutputError(p, "is a folder, expected a file name")
+    parent = p.parent
+    for anc in [parent, *parent.parents]:
+        if anc.exists():
+            if not anc.is_dir():
+                raise OutputError(p, f"{str(anc)!r} is a file, not a folder")
+            break
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(p, f"cannot create its folder ({e.strerror or e})") from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(p, f"folder {str(parent)!r} is not writable")
+    return p
+
+
+def atomic_write(path: str | Path, data: bytes | Callable[[Path], None]) -> Path:
+    """Write ``path`` all at once: the bytes (or what ``data(tmp)`` writes to the temporary file)
+    go to a hidden temporary file beside it, which then replaces ``path``. On any failure, the
+    temporary file is removed and ``path`` is left as it was: never a partial file, never a
+    ``*.tmp`` left behind. Parent folders are created.
+
+    Raises
+    ------
+    OutputError
+        The path cannot be written (named, with the reason).
+    """
+    p = check_output_path(path)
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=p.parent)
+    except OSError as e:
+        raise OutputError(p, f"cannot write ({e.strerror or e})") from None
+    tmp = Path(tmp_name)
+    try:
+        if callable(data):
+            os.close(fd)
+            data(tmp)
+        else:
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+        tmp.replace(p)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(p, f"cannot write ({e.strerror or e})") from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return p
+
+
+def _umask() -> int:
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
+def dumps(doc: Any, *, indent: int | None = None) -> str:
+    """JSON text of ``doc`` (numpy values as plain Python); a NaN or an infinity, which JSON
+    cannot hold, raises ``ValueError`` naming it instead of printing ``Infinity``."""
+    try:
+        return json.dumps(doc, indent=indent, allow_nan=False, default=_plain)
+    except ValueError as e:
+        raise ValueError(f"not valid JSON: a value is NaN or infinite ({e})") from None
+
+
 def write_json(doc: dict[str, Any], path: str | Path, *, indent: int | None = 1) -> Path:
     """Write ``doc`` as JSON to ``path`` (gzip when the name ends in ``.gz``); returns the path.
 
-    The output is deterministic: same document, same bytes (gzip without a timestamp).
+    The output is deterministic: same document, same bytes (gzip without a timestamp). The
+    write is atomic (:func:`atomic_write`): a failure leaves nothing behind.
     """
-    p = Path(path)
-    if p.parent and not p.parent.exists():
-        p.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(doc, indent=indent, allow_nan=False, default=_plain) + "\n"
-    data = text.encode("utf-8")
-    if p.name.endswith(".gz"):
+    data = (dumps(doc, indent=indent) + "\n").encode("utf-8")
+    if Path(path).name.endswith(".gz"):
         data = gzip.compress(data, mtime=0)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(p)
-    return p
+    return atomic_write(path, data)

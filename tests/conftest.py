@@ -1,40 +1,32 @@
-"""Shared fixtures: a small hand-made instance whose schedule is computed by hand in the tests."""
+"""Shared fixtures and the hypothesis profiles.
+
+The helpers live in ``tests/helpers.py`` (importable as ``from helpers import base_doc``); they
+are re-exported here for the modules that still import them from ``conftest``.
+
+Hypothesis runs derandomised by default (profile ``ci``: the same examples every run, no example
+database, so no ``.hypothesis/`` folder): a failure is reproduced by rerunning. Set
+``HYPOTHESIS_PROFILE=explore`` to draw new random examples (database under the system's temporary
+folder, out of the repository).
+"""
 
 from __future__ import annotations
 
-import copy
+import os
+import tempfile
 from pathlib import Path
 
 import pytest
+from helpers import EXAMPLES, base_doc
+from hypothesis import settings
+from hypothesis.database import DirectoryBasedExampleDatabase
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "matap" / "examples"
+__all__ = ["EXAMPLES", "base_doc"]
 
-
-def base_doc() -> dict:
-    """Two skills, three agents, three tasks; a DR chain L -> P and an initial `next`."""
-    return copy.deepcopy({
-        "format": "matap-instance/1",
-        "name": "hand",
-        "time_unit": "min",
-        "skills": ["DR", "HW"],
-        "agents": [
-            {"id": "DR0", "skill": "DR", "ready": 0.0, "next": None},
-            {"id": "DR1", "skill": "DR", "ready": 2.0, "next": "Q"},
-            {"id": "HW0", "skill": "HW", "ready": 1.0, "next": None},
-        ],
-        "tasks": [
-            {"id": "L", "duration": 4.0, "skills": ["DR"], "ticket": "k0", "kind": "load"},
-            {"id": "P", "duration": 10.0, "skills": ["DR", "HW"], "ticket": "k0", "kind": "process"},
-            {"id": "Q", "duration": 5.0, "skills": ["DR", "HW"], "ticket": "k1", "kind": "process"},
-        ],
-        "transfer": {
-            "DR": [[0, 3, 6], [3, 0, 2], [6, 2, 0]],
-            "HW": [[0, 1, 1], [1, 0, 7], [1, 7, 0]],
-        },
-        "initial_transfer": {"DR0": [1, 5, 5], "DR1": [2, 4, 3], "HW0": [9, 2, 6]},
-        "precedence": [{"skill": "DR", "before": "L", "after": "P"}],
-        "meta": {},
-    })
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+settings.register_profile(
+    "explore", database=DirectoryBasedExampleDatabase(
+        str(Path(tempfile.gettempdir()) / "matap-hypothesis")))
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 @pytest.fixture

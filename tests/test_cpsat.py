@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+from helpers import base_doc
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -14,7 +15,6 @@ from matap.formulations import cpsat, enum
 from matap.instance import Instance
 from matap.plan import evaluate
 from matap.randgen import random_instance, random_instance_dict
-from tests.conftest import base_doc
 
 
 def test_hand_instance_optimal_both_objectives() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import base_doc
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -12,7 +13,6 @@ from matap.formulations import enum, mip
 from matap.instance import Instance
 from matap.plan import evaluate
 from matap.randgen import random_instance
-from tests.conftest import base_doc
 
 SOLVERS = {"cbc": mip.solve_cbc, "highs": mip.solve_highs}
 
