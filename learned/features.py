@@ -28,9 +28,20 @@ from .env import BatchedEnv
 CLIP = 50.0
 
 
+FEATURE_VERSION = 1  # bump when the meaning or order of a feature changes
+
+
 def n_features(S: int) -> dict[str, int]:
     """Feature widths for S skills."""
     return {"agent": S + 2, "task": S + 6, "at": 4, "tt": 3 * S}
+
+
+def feature_layout(S: int) -> str:
+    """The signature of this module's feature layout for S skills, stored in checkpoints
+    (e.g. ``matap-features/1 agent=6 task=10 at=4 tt=12``): a network only makes sense on
+    the features it was trained on."""
+    w = n_features(S)
+    return f"matap-features/{FEATURE_VERSION} " + " ".join(f"{k}={v}" for k, v in w.items())
 
 
 @dataclass

@@ -44,7 +44,8 @@ def get_model(checkpoint: str | Path | None, objective: str, device: str = "cpu"
     Raises
     ------
     MatapInputError
-        The checkpoint file does not exist or is not a policy checkpoint.
+        The checkpoint file does not exist, is not a policy checkpoint, was trained for another
+        objective than ``objective`` or on another feature layout than this version's.
     """
     path = Path(checkpoint) if checkpoint else default_checkpoint(objective)
     key = (str(path.resolve()), str(device))
@@ -53,12 +54,19 @@ def get_model(checkpoint: str | Path | None, objective: str, device: str = "cpu"
             raise MatapInputError(f"--checkpoint: no such file {str(path)!r}")
         try:
             model, ck = load_model(path, device)
+        except MatapInputError:
+            raise
         except Exception as e:  # noqa: BLE001 - any unreadable file is a user error here
-            raise MatapInputError(f"--checkpoint: not a policy checkpoint {str(path)!r} ({e})") \
-                from None
+            msg = " ".join(str(e).split())[:200]
+            raise MatapInputError(f"--checkpoint: not a policy checkpoint {str(path)!r} "
+                                  f"({type(e).__name__}: {msg})") from None
         model.objective = ck.get("objective")
         _MODELS[key] = model
-    return _MODELS[key]
+    model = _MODELS[key]
+    if model.objective is not None and model.objective != objective:
+        raise MatapInputError(f"--checkpoint: {str(path)!r} was trained for objective "
+                              f"{model.objective}, not {objective}")
+    return model
 
 
 def solve_many(instances: Sequence[Instance], objective: str, *,

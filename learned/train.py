@@ -47,7 +47,7 @@ from matap.instance import Instance
 from matap.plan import Plan, evaluate
 
 from .env import BatchedEnv
-from .features import observe, tt_features
+from .features import feature_layout, n_features, observe, tt_features
 from .model import ModelConfig, PolicyNet, agent_log_probs, make_config
 from .rollout import construct
 
@@ -268,6 +268,7 @@ def save_checkpoint(path: Path, model: PolicyNet, cfg: TrainConfig, state: dict,
         "model_config": model.cfg.to_dict(),
         "train_config": asdict(cfg),
         "objective": cfg.objective,
+        "feature_layout": feature_layout(model.cfg.n_skills),
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "state": state,
         "command": command if command is not None else list(sys.argv),
@@ -283,9 +284,37 @@ def save_checkpoint(path: Path, model: PolicyNet, cfg: TrainConfig, state: dict,
     tmp.replace(path)
 
 
+def checkpoint_layout(ck: dict) -> str:
+    """The feature layout a checkpoint was trained on: its ``feature_layout`` entry, or for a
+    checkpoint written before that entry existed, the layout its input layers' widths imply
+    (version 1, the only layout of that time, when they match it)."""
+    if ck.get("feature_layout"):
+        return str(ck["feature_layout"])
+    S = int(ck["model_config"].get("n_skills", 4))
+    sd = ck["state_dict"]
+    widths = {"agent": sd["agent_in.weight"].shape[1], "task": sd["task_in.weight"].shape[1],
+              "at": sd["at_in.0.weight"].shape[1], "tt": sd["tt_in.0.weight"].shape[1]}
+    if widths == n_features(S):
+        return feature_layout(S)
+    return "unknown (legacy) " + " ".join(f"{k}={v}" for k, v in widths.items())
+
+
 def load_model(path: str | Path, device: str = "cpu") -> tuple[PolicyNet, dict]:
-    """The network of a checkpoint (eval mode) and the checkpoint dict."""
+    """The network of a checkpoint (eval mode) and the checkpoint dict.
+
+    Raises
+    ------
+    matap.errors.MatapInputError
+        The checkpoint was trained on another feature layout than this version's.
+    """
     ck = torch.load(path, map_location=device, weights_only=False)
+    S = int(ck["model_config"].get("n_skills", 4))
+    layout = checkpoint_layout(ck)
+    if layout != feature_layout(S):
+        from matap.errors import MatapInputError
+
+        raise MatapInputError(f"--checkpoint: {str(path)!r} was trained on feature layout "
+                              f"{layout!r}, this version uses {feature_layout(S)!r}")
     model = PolicyNet(ModelConfig(**ck["model_config"])).to(device)
     model.load_state_dict(ck["state_dict"])
     model.eval()
@@ -484,6 +513,7 @@ def export_checkpoint(src: str | Path, dst: str | Path) -> Path:
     ck = torch.load(src, map_location="cpu", weights_only=False)
     state = {k: v for k, v in ck.get("state", {}).items() if k != "buffer"}
     slim = {k: ck[k] for k in ("format", "model_config", "train_config", "objective", "command")}
+    slim["feature_layout"] = checkpoint_layout(ck)
     slim["state_dict"] = {k: v.clone() for k, v in ck["state_dict"].items()}
     slim["state"] = state
     dst = Path(dst)

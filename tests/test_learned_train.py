@@ -125,6 +125,9 @@ def test_train_cli_runs_and_rejects_bad_flags(tmp_path, capsys) -> None:
     assert json.loads((out / "config.json").read_text())["teacher"] == "rule"
     slim = torch.load(ship, weights_only=False)
     assert "optimizer" not in slim and slim["objective"] == "cmax"
+    from matap.learned.features import feature_layout
+
+    assert slim["feature_layout"] == ck["feature_layout"] == feature_layout(4)
     assert ship.stat().st_size < (out / "last.pt").stat().st_size
     capsys.readouterr()
     for flag, value in (("--teacher", "oracle"), ("--model", "huge"), ("--batch", "0")):
@@ -135,3 +138,39 @@ def test_train_cli_runs_and_rejects_bad_flags(tmp_path, capsys) -> None:
     r = subprocess.run([sys.executable, "-m", "matap", *base, "--objective", "cpu"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "objective" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_checkpoint_for_another_objective_or_layout_is_rejected(tmp_path, capsys) -> None:
+    """One line naming the objective / the feature layout, exit 2; an old checkpoint without
+    the layout entry (the shipped ones) loads when its input widths match this layout."""
+    from matap.cli import main
+    from matap.learned.features import feature_layout
+    from matap.learned.inference import default_checkpoint
+
+    inst_path = tmp_path / "i.json"
+    generate(3, agents=AG, seed=4).save(inst_path)
+    base = ["solve", str(inst_path), "--method", "policy", "--objective", "cmax"]
+    ck = torch.load(default_checkpoint("csum"), weights_only=False)
+    assert "feature_layout" not in ck  # a checkpoint of the earlier format
+    capsys.readouterr()
+    assert main(base + ["--checkpoint", str(default_checkpoint("csum"))]) == 2
+    err = capsys.readouterr().err
+    assert "objective" in err and "csum" in err and err.count("\n") == 1
+    assert "Traceback" not in err
+    assert main(base + ["--checkpoint", str(default_checkpoint("cmax"))]) == 0  # legacy loads
+    capsys.readouterr()
+    other = dict(ck, objective="cmax", feature_layout="matap-features/0 agent=6")
+    torch.save(other, tmp_path / "old.pt")
+    assert main(base + ["--checkpoint", str(tmp_path / "old.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "feature layout" in err and "matap-features/0" in err and err.count("\n") == 1
+    sd = dict(ck["state_dict"])  # legacy checkpoint whose widths are not this layout's
+    sd["task_in.weight"] = torch.zeros(sd["task_in.weight"].shape[0], 3)
+    torch.save(dict(ck, objective="cmax", state_dict=sd), tmp_path / "legacy.pt")
+    assert main(base + ["--checkpoint", str(tmp_path / "legacy.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "feature layout" in err and "task=3" in err and feature_layout(4) in err
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    assert main(base + ["--checkpoint", str(tmp_path / "junk.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "not a policy checkpoint" in err and err.count("\n") == 1
