@@ -517,6 +517,7 @@ def generate_dict(
     params: DatacenterParams | None = None,
     stagger: float = 0.0,
     name: str | None = None,
+    tickets: list[dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """One data-center instance as a ``matap-instance/1`` document (valid by construction).
 
@@ -534,6 +535,10 @@ def generate_dict(
         Ready times uniform in [0, stagger] (0: every agent idle at time 0).
     name
         Instance name (default :func:`instance_name`).
+    tickets
+        Given tickets instead of drawn ones (:mod:`matap.tickets` checks them): one dict per
+        ticket with ``id``, ``type``, ``room``, ``aisle``, ``rack``, ``items``; ``n_tickets``
+        must equal their number. The durations' random parts are still drawn from ``seed``.
     """
     p = params or DatacenterParams()
     if isinstance(n_tickets, bool) or not isinstance(n_tickets, (int, np.integer)) or n_tickets < 1:
@@ -563,6 +568,9 @@ def generate_dict(
     room = rng.integers(p.rooms, size=N)
     aisle = rng.integers(p.aisles_per_room, size=N)
     slot = rng.integers(p.racks_per_aisle, size=N)
+    if tickets is not None:  # drawn above all the same, so that the later draws do not shift
+        ttype = np.asarray([TICKET_TYPES.index(t["type"]) for t in tickets])
+        room, aisle, slot = (np.asarray([int(t[k]) for t in tickets]) for k in ("room", "aisle", "rack"))
     proc_noise = rng.standard_normal(N)
     cap = p.dr_capacity_servers
     shelf_d = rng.uniform(*p.shelf_distance_m, size=(2, N, cap))  # [load/unload, ticket, item]
@@ -570,6 +578,8 @@ def generate_dict(
 
     is_repair = ttype == TICKET_TYPES.index("repair")
     items = np.where(is_repair, 1, servers)
+    if tickets is not None:
+        items = np.asarray([int(t["items"]) for t in tickets])
     per_item = np.select(
         [ttype == 0, ttype == 1, is_repair],
         [p.install_min, p.replace_min, np.where(hotswap, p.hotswap_min, p.internal_part_min)],
@@ -589,7 +599,7 @@ def generate_dict(
     task_kind: list[str] = []
     tickets_meta: list[dict[str, Any]] = []
     for k in range(N):
-        tid = f"k{k}"
+        tid = f"k{k}" if tickets is None else str(tickets[k]["id"])
         ty = TICKET_TYPES[int(ttype[k])]
         ids = []
         for kind in _TICKET_TASKS[ty]:

@@ -10,6 +10,10 @@ ORDER = 40
 
 def add_arguments(p) -> None:
     p.add_argument("--tickets", type=int, default=40, help="tickets per instance (default 40)")
+    p.add_argument("--tickets-file", default=None, metavar="DAY.csv",
+                   help="build the instance from these tickets instead of drawing them: CSV with "
+                        "the header ticket,kind,room,aisle,position,items (matap/tickets.py, "
+                        "docs/datacenter.md); --tickets and --mix do not apply")
     p.add_argument("--agents", default="DR=8,HW=8,WR=3,WS=2",
                    help="agents per skill (default DR=8,HW=8,WR=3,WS=2; skills left out keep "
                         "their default)")
@@ -69,14 +73,27 @@ def run(args) -> int:
         seeds = list(range(args.seed, args.seed + args.count))
     if args.draw is not None and not str(args.draw).lower().endswith(".png"):
         raise MatapInputError(f"--draw: must name a .png file, got {args.draw}")
+    rows = None
+    if args.tickets_file is not None:  # every row checked before anything is written
+        from matap.tickets import instance_dict, read_tickets
+
+        if args.mix is not None:
+            raise MatapInputError("--mix: does not apply with --tickets-file")
+        rows = read_tickets(args.tickets_file, params=params)
 
     written, tasks, first = [], [], None
     for seed in seeds:
-        doc = dc.generate_dict(args.tickets, agents=agents, seed=seed, params=params,
-                               stagger=args.stagger)
+        if rows is None:
+            doc = dc.generate_dict(args.tickets, agents=agents, seed=seed, params=params,
+                                   stagger=args.stagger)
+        else:
+            stem = Path(args.tickets_file).name.split(".")[0] or "tickets"
+            doc = instance_dict(rows, agents=agents, seed=seed, params=params, stagger=args.stagger,
+                                name=stem if args.count is None else f"{stem}-s{seed}")
         if args.variance is not None:
             inst = realize(Instance.from_dict(doc), args.variance, seed)
-            name = dc.instance_name(args.tickets, agents, seed, args.variance)
+            name = (dc.instance_name(args.tickets, agents, seed, args.variance) if rows is None
+                    else f"{doc['name']}-{args.variance}")
             doc = dataclasses.replace(inst, name=name).to_dict()
         name = doc["name"]
         path = out if args.count is None else out / f"{name}.json"

@@ -46,6 +46,11 @@ def add_arguments(p) -> None:
                                  "{task: [start, end]})")
     p.add_argument("--realized-out", help="write the instance with the true times")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--timetable", default=None, metavar="OUT.csv",
+                   help="write the executed times, one row per agent and task: agent,task,ticket,"
+                        "kind,location,start,end (- : stdout; matap/timetable.py)")
+    p.add_argument("--start", default=None, metavar="HH:MM",
+                   help="with --timetable: clock times from this start of the day (time 0)")
 
 
 def run(args) -> int:
@@ -66,6 +71,12 @@ def run(args) -> int:
         raise MatapInputError(f"--replan-threshold: must be >= 0, got {args.replan_threshold}")
     threshold = None if args.plan_once else (
         DEFAULT_THRESHOLD if args.replan_threshold is None else args.replan_threshold)
+    from matap import timetable
+
+    day_start = timetable.parse_clock(args.start) if args.start is not None else None
+    if day_start is not None and args.timetable is None:
+        raise MatapInputError("--start: needs --timetable")
+    timetable.check_output(args.timetable, json_too=args.json)
     est = Instance.load(args.instance)
     if args.truth is not None:
         true = Instance.load(args.truth)
@@ -96,6 +107,9 @@ def run(args) -> int:
         true.save(args.realized_out)
     if args.out:
         res.plan(est).save(args.out, est)
+    if args.timetable is not None:
+        timetable.write(args.timetable, est, res.sequences, res.start, res.end,
+                        day_start=day_start)
     if args.json:
         emit_json({**res.summary(), "plan": args.out, "realized_instance": args.realized_out})
     else:

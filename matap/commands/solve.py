@@ -16,6 +16,11 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="write the plan here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--timetable", default=None, metavar="OUT.csv",
+                   help="also write one row per agent and task: agent,task,ticket,kind,location,"
+                        "start,end (- : stdout; matap/timetable.py)")
+    p.add_argument("--start", default=None, metavar="HH:MM",
+                   help="with --timetable: clock times from this start of the day (time 0)")
     p.add_argument("--checkpoint", help="learned policy weights (policy, policy-sample)")
     p.add_argument("--samples", type=int, default=None, help="samples for policy-sample")
     p.add_argument("--workers", type=int, default=None, help="solver threads (cpsat)")
@@ -31,6 +36,14 @@ def run(args) -> int:
     positive_float("--time-limit", args.time_limit)
     fn_check = registry.get(args.method)  # unknown method: exit 2 before reading anything else
     del fn_check
+    from matap import timetable
+
+    day_start = timetable.parse_clock(args.start) if args.start is not None else None
+    if day_start is not None and args.timetable is None:
+        from matap.errors import MatapInputError
+
+        raise MatapInputError("--start: needs --timetable")
+    timetable.check_output(args.timetable, json_too=args.json)
     inst = Instance.load(args.instance)
     opts = {}
     if args.checkpoint:
@@ -45,6 +58,12 @@ def run(args) -> int:
     if args.out and res.plan is not None:
         res.plan.save(args.out, inst)
         path = args.out
+    if args.timetable is not None and res.plan is not None:
+        from matap.plan import evaluate
+
+        sch = evaluate(inst, res.plan)
+        timetable.write(args.timetable, inst, res.plan.sequences, sch.start, sch.end,
+                        day_start=day_start)
     if args.json:
         emit_json(res.to_json(path))
     else:
