@@ -399,6 +399,56 @@ def upper_bound_plan(
     return best
 
 
+def start_plan(
+    inst: Instance, objective: str, hint: str | Plan | None = None, *,
+    time_limit: float | None = None, seed: int = 0, use_enum: bool = False,
+    enum_time: float = 0.5,
+) -> tuple[Plan, float, str]:
+    """The starting plan of an exact model or of ``lns``: (plan, objective value, source).
+
+    ``hint`` is None (the best fast method: :func:`upper_bound_plan`), the name of any
+    registered method (:mod:`matap.methods`; it runs with ``time_limit`` and ``seed``), or a
+    :class:`~matap.plan.Plan` of this instance. The plan is re-scored by the evaluator.
+
+    Raises
+    ------
+    MatapInputError
+        ``hint`` names no registered method, or is a plan the evaluator rejects on ``inst``
+        (e.g. a plan written for another instance).
+    matap.mdp.InfeasibleInstance
+        The instance has no feasible plan.
+    """
+    from matap.errors import MatapInputError
+
+    if hint is None:
+        return upper_bound_plan(inst, objective, use_enum=use_enum, enum_time=enum_time)
+    if isinstance(hint, Plan):
+        if len(hint.sequences) != inst.n_agents:
+            raise MatapInputError(f"hint: the plan has {len(hint.sequences)} agents, instance "
+                                  f"{inst.name!r} has {inst.n_agents}")
+        sch = evaluate(inst, hint)
+        if not sch.feasible:
+            raise MatapInputError(f"hint: the plan is not feasible for instance {inst.name!r}: "
+                                  f"{sch.reason}")
+        return hint, float(sch.objective(objective)), str(hint.meta.get("method", "plan"))
+    from matap import methods
+
+    if not isinstance(hint, str) or hint not in methods.METHODS:
+        raise MatapInputError(f"hint: unknown method {hint!r} (known: {', '.join(methods.METHODS)})")
+    res = methods.solve(hint, inst, objective, time_limit=time_limit, seed=seed)
+    if res.plan is None:
+        if res.status == "infeasible":
+            raise InfeasibleInstance(f"hint method {hint} found the instance infeasible")
+        plan, value, src = upper_bound_plan(inst, objective)  # e.g. a time-out without a plan
+        return plan, value, f"{src} (hint {hint} found none)"
+    return res.plan, float(res.value), hint
+
+
+def hint_time(time_limit: float | None, share: float = 0.2) -> float | None:
+    """The time given to a hint method: ``share`` of the caller's limit (None: its default)."""
+    return None if time_limit is None else max(0.05, share * float(time_limit))
+
+
 def feasibility_precheck(inst: Instance) -> bool:
     """True when a feasible plan exists (the exact completability search of the MDP)."""
     try:

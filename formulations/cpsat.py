@@ -45,6 +45,7 @@ from ortools.sat.python import cp_model
 
 from matap.instance import Instance
 from matap.mdp import InfeasibleInstance, check_objective
+from matap.methods import MIN_SOLVER_TIME
 from matap.plan import Plan, evaluate
 from matap.result import Result
 
@@ -96,9 +97,12 @@ class CpModel:
 
 def build(inst: Instance, objective: str, *, hint: Plan | None = None,
           ub_plan: Plan | None = None, symmetry: bool = True, no_overlap: bool = True,
-          cumulative: bool = True, max_digits: int = 3) -> CpModel:
+          cumulative: bool = True, max_digits: int = 3,
+          arcs: C.ArcStructure | None = None) -> CpModel:
     """Build the CP-SAT model; ``ub_plan`` bounds the windows (every plan at least as good
-    stays a solution), ``hint`` is given to the solver as a starting solution.
+    stays a solution), ``hint`` is given to the solver as a starting solution. ``arcs``
+    replaces the instance's arc structure (``lns`` passes a restricted one: the model then
+    ranges over the plans using only those arcs).
 
     Raises :class:`matap.mdp.InfeasibleInstance` when the arc structure leaves some task with
     no agent able to reach it.
@@ -108,7 +112,8 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
     horizon = C.safe_horizon(inst, td)
     scale, exact = choose_scale(td, horizon, max_digits=max_digits)
     ti = scaled_data(td, scale, exact)
-    arcs = C.arc_structure(inst)
+    if arcs is None:
+        arcs = C.arc_structure(inst)
     es = C.earliest_starts(inst, arcs, ti)
     if not np.isfinite(es).all():
         v = int(np.argmin(np.isfinite(es)))
@@ -372,7 +377,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
           workers: int | None = None, precheck: bool = True, symmetry: bool = True,
           no_overlap: bool = True, cumulative: bool = True, use_enum_hint: bool | None = None,
           max_digits: int = 3, presolve: bool | None = None, log: bool = False,
-          **_: Any) -> Result:
+          hint: str | Plan | None = None) -> Result:
     """Solve with CP-SAT.
 
     Options: ``workers`` (threads, default: the machine's cores), ``precheck`` (run the exact
@@ -381,7 +386,10 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     capacity), ``use_enum_hint`` (default: on for up to 7 tasks),
     ``max_digits`` (decimal digits kept by the integer scaling), ``presolve`` (default: on up
     to :data:`PRESOLVE_MAX_ARCS` arcs; on paper-sized models CP-SAT's presolve alone can take
-    the whole time limit), ``log``.
+    the whole time limit), ``log``, ``hint`` (the starting plan: a registered method's name,
+    run with a fifth of the time limit, or a :class:`~matap.plan.Plan`; default the best fast
+    method, :func:`matap.formulations._common.start_plan`). The hint is the solver's first
+    solution and bounds the time windows; it never changes the optimum.
     """
     check_objective(objective)
     t0 = time.perf_counter()
@@ -390,12 +398,13 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
         return triv
     ub_plan = None
     hint_src = None
-    if precheck:
+    if precheck or hint is not None:
         if use_enum_hint is None:
             use_enum_hint = inst.n_tasks <= 7
         try:
-            ub_plan, _, hint_src = C.upper_bound_plan(inst, objective, use_enum=use_enum_hint,
-                                                      enum_time=0.5)
+            ub_plan, _, hint_src = C.start_plan(inst, objective, hint,
+                                                time_limit=C.hint_time(time_limit), seed=seed,
+                                                use_enum=use_enum_hint, enum_time=0.5)
         except InfeasibleInstance:
             return C.infeasible_result("cpsat", objective, t0, source="completability search")
     try:
@@ -408,12 +417,16 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     prm.num_workers = int(workers) if workers else (os.cpu_count() or 1)
     prm.random_seed = int(seed)
     if time_limit is not None:
-        prm.max_time_in_seconds = max(0.05, float(time_limit) - (time.perf_counter() - t0))
+        # the limit covers the whole call (matap.methods); the solver gets what is left of it
+        prm.max_time_in_seconds = max(MIN_SOLVER_TIME,
+                                      float(time_limit) - (time.perf_counter() - t0))
     prm.log_search_progress = bool(log)
     if presolve is None:  # big models: presolve (probing) can eat the whole time limit
         presolve = cpm.info["arcs"] <= PRESOLVE_MAX_ARCS
     prm.cp_model_presolve = bool(presolve)
-    st = solver.Solve(cpm.model)
+    from matap.interrupts import cpsat_solve
+
+    st = cpsat_solve(solver, cpm.model)  # Ctrl-C: KeyboardInterrupt, never a result
     extra: dict[str, Any] = dict(cpm.info)
     extra["hint"] = hint_src
     extra["workers"] = int(prm.num_workers)

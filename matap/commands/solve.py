@@ -24,18 +24,21 @@ def add_arguments(p) -> None:
     p.add_argument("--checkpoint", help="learned policy weights (policy, policy-sample)")
     p.add_argument("--samples", type=int, default=None, help="samples for policy-sample")
     p.add_argument("--workers", type=int, default=None, help="solver threads (cpsat)")
+    p.add_argument("--hint", default=None,
+                   help="starting plan of cpsat, mip, mip-highs, lns: a method name (run with a fifth "
+                        "of the time limit) or a matap-plan/1 file (default: the best fast method)")
 
 
 def run(args) -> int:
     from matap import methods as registry
     from matap.commands._common import emit_json, positive_float
+    from matap.commands._methods import check_method
     from matap.instance import Instance
     from matap.mdp import check_objective
 
     check_objective(args.objective)
     positive_float("--time-limit", args.time_limit)
-    fn_check = registry.get(args.method)  # unknown method: exit 2 before reading anything else
-    del fn_check
+    check_method(args.method, {})  # unknown method: exit 2 before reading anything else
     from matap import timetable
 
     day_start = timetable.parse_clock(args.start) if args.start is not None else None
@@ -52,6 +55,9 @@ def run(args) -> int:
         opts["samples"] = args.samples
     if args.workers is not None:
         opts["workers"] = args.workers
+    if args.hint is not None:
+        opts["hint"] = _hint(args.hint, inst)
+    check_method(args.method, opts)  # an option the method does not take: exit 2
     res = registry.solve(args.method, inst, args.objective, time_limit=args.time_limit,
                          seed=args.seed, **opts)
     path = None
@@ -72,3 +78,31 @@ def run(args) -> int:
         print(f"{res.method} {res.objective}: {val} (bound {bnd}, {res.status}, {res.time_s:.3f} s)"
               + (f" -> {path}" if path else ""))
     return 0 if res.status != "infeasible" else 1
+
+
+def _hint(value: str, inst):
+    """``--hint``: a registered method's name, or a plan file of this instance."""
+    import os
+
+    from matap import methods as registry
+    from matap.errors import MatapInputError
+    from matap.jsonio import read_json
+    from matap.plan import Plan, evaluate
+
+    if value in registry.METHODS:
+        return value
+    if not os.path.isfile(value):
+        raise MatapInputError(f"--hint: unknown method or missing plan file {value!r} "
+                              f"(methods: {', '.join(registry.METHODS)})")
+    doc = read_json(value)
+    name = doc.get("instance") if isinstance(doc, dict) else None
+    if name is not None and name != inst.name:
+        raise MatapInputError(f"--hint: {value} is a plan for instance {name!r}, not {inst.name!r}")
+    try:
+        plan = Plan.from_dict(doc, inst)
+    except MatapInputError as e:
+        raise MatapInputError(f"--hint: {value}: {e}") from None
+    sch = evaluate(inst, plan)
+    if not sch.feasible:
+        raise MatapInputError(f"--hint: {value} is not a feasible plan of {inst.name!r}: {sch.reason}")
+    return plan
