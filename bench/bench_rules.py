@@ -3,7 +3,12 @@
 Usage::
 
     python -m matap.bench.bench_rules [--count 128] [--tickets 40] [--seed 0]
-        [--source auto|datacenter|local|DIR] [--methods fcfs,spt,lpt,greedy] [--repeat 1]
+        [--source auto|datacenter|local|DIR] [--methods M1,M2,...] [--repeat 1]
+        [--agent-choice join|arrival]
+
+Methods default to the nine readings of the rules (``fcfs``, ``spt``, ``lpt``: idle-gap
+insertion; ``*-append``; ``*-nd``) and greedy. ``--agent-choice`` is passed to the rules (their
+default otherwise: ``join`` for insertion and non-delay, ``arrival`` for append).
 
 Instances: ``datacenter`` generates them with :mod:`matap.datacenter` (the project's
 data-center generator: the instances of ``matap generate --tickets N --seed S --count K``),
@@ -123,7 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tickets", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--source", default="auto")
-    ap.add_argument("--methods", default="fcfs,spt,lpt,greedy")
+    ap.add_argument("--methods", default="fcfs,spt,lpt,fcfs-append,spt-append,lpt-append,"
+                    "fcfs-nd,spt-nd,lpt-nd,greedy")
+    ap.add_argument("--agent-choice", default=None, choices=["join", "arrival"])
     ap.add_argument("--repeat", type=int, default=1, help="time each method this many times, "
                     "report the fastest")
     ap.add_argument("--time-limit", type=float, default=None, help="for ls")
@@ -136,9 +143,11 @@ def main(argv: list[str] | None = None) -> int:
           f"{sizes.max()} (mean {sizes.mean():.1f}), agents {insts[0].n_agents}")
     methods = args.methods.split(",")
     values: dict[str, dict[str, np.ndarray]] = {}
-    print(f"{'method':8s} {'s cmax':>8s} {'s csum':>8s} {'mean cmax':>10s} {'mean csum':>10s}")
+    print(f"{'method':11s} {'s cmax':>8s} {'s csum':>8s} {'mean cmax':>10s} {'mean csum':>10s}")
     for m in methods:
         fn = registry.get(m)
+        is_rule = m.split("-")[0] in ("fcfs", "spt", "lpt")
+        opts = {"agent_choice": args.agent_choice} if is_rule and args.agent_choice else {}
         best = {"cmax": np.inf, "csum": np.inf}
         vals: dict[str, list[float]] = {"cmax": [], "csum": []}
         for _ in range(args.repeat):
@@ -147,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
                 tot = 0.0
                 for inst in insts:
                     t0 = time.perf_counter()
-                    res = fn(inst, obj, time_limit=args.time_limit, seed=0)
+                    res = fn(inst, obj, time_limit=args.time_limit, seed=0, **opts)
                     tot += time.perf_counter() - t0
                     sch = evaluate(inst, res.plan)
                     if not sch.feasible:
@@ -155,14 +164,14 @@ def main(argv: list[str] | None = None) -> int:
                     vals[obj].append(sch.objective(obj))
                 best[obj] = min(best[obj], tot)
         values[m] = {k: np.asarray(v) for k, v in vals.items()}
-        print(f"{m:8s} {best['cmax']:8.3f} {best['csum']:8.3f} "
+        print(f"{m:11s} {best['cmax']:8.3f} {best['csum']:8.3f} "
               f"{values[m]['cmax'].mean():10.2f} {values[m]['csum'].mean():10.1f}")
     if "fcfs" in values:
         ref = values["fcfs"]
         print("mean change against fcfs (per instance, then averaged):")
         for m in methods:
             ch = {o: 100 * np.mean(values[m][o] / ref[o] - 1) for o in ("cmax", "csum")}
-            print(f"  {m:8s} cmax {ch['cmax']:+7.2f}%   csum {ch['csum']:+7.2f}%")
+            print(f"  {m:11s} cmax {ch['cmax']:+7.2f}%   csum {ch['csum']:+7.2f}%")
     return 0
 
 

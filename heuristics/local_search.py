@@ -70,7 +70,7 @@ from matap.plan import Plan, evaluate
 from matap.result import Result
 
 from ._tickets import tickets
-from .rules import RULES, choose_agents, priority_order
+from .rules import RULES, choose_agents, priority_order, solve_rule
 
 DEFAULT_TIME = 2.0
 TEMPERATURE = {"cmax": 0.05, "csum": 0.0}  # default ``temperature`` per objective
@@ -778,7 +778,10 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
         order, _ = priority_order(inst, rule)
         sol = srch.dec.full(order, np.full((T, S), -1, dtype=np.int64))
         assert sol is not None
-        starts.append((sol, rule))
+        starts.append((sol, f"{rule}-append"))
+        ins = solve_rule(inst, objective, rule)  # the paper's reading (idle-gap insertion)
+        if ins.plan is not None:
+            starts += _starts_from_plan(srch, ins.plan, rule)
     if start is None:
         g = greedy_solve(inst, objective)
         assert g.plan is not None

@@ -28,6 +28,12 @@ METHODS: dict[str, str] = {
     "fcfs": "matap.heuristics.rules:solve_fcfs",
     "spt": "matap.heuristics.rules:solve_spt",
     "lpt": "matap.heuristics.rules:solve_lpt",
+    "fcfs-append": "matap.heuristics.rules:solve_fcfs_append",
+    "spt-append": "matap.heuristics.rules:solve_spt_append",
+    "lpt-append": "matap.heuristics.rules:solve_lpt_append",
+    "fcfs-nd": "matap.heuristics.rules:solve_fcfs_nd",
+    "spt-nd": "matap.heuristics.rules:solve_spt_nd",
+    "lpt-nd": "matap.heuristics.rules:solve_lpt_nd",
     "greedy": "matap.heuristics.greedy:solve",
     "ls": "matap.heuristics.local_search:solve",
     # exact models (formulations/)

@@ -12,16 +12,19 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from matap import methods as registry
 from matap.cli import main
 from matap.formulations.enum import solve as enum_solve
 from matap.heuristics._tickets import tickets
-from matap.heuristics.rules import RULES, decode, priority_order, solve_rule
+from matap.heuristics.rules import READINGS, RULES, decode, decode_insert, priority_order, solve_rule
 from matap.instance import Instance
 from matap.mdp import DeadEnd, InfeasibleInstance, State
 from matap.plan import evaluate
-from matap.randgen import random_instance
+from matap.randgen import random_instance, random_instance_dict
 
 OBJECTIVES = ("cmax", "csum")
+VARIANTS = [r if rd == "insert" else f"{r}-{rd}" for rd in READINGS for r in RULES]
+CHOICES = ("join", "arrival")
 
 
 # ---------------------------------------------------------------- instance builders
@@ -84,6 +87,178 @@ def _check_result(inst: Instance, res, objective: str) -> None:
 def test_every_rule_returns_a_feasible_plan(seed, chains, rule, objective):
     inst = random_instance(seed, n_tasks=(1, 9), chain_skills=chains, p_link=0.6)
     _check_result(inst, solve_rule(inst, objective, rule), objective)
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6), chains=st.sampled_from(["one", "several", "any"]),
+       objective=st.sampled_from(OBJECTIVES), grouped=st.booleans())
+def test_every_variant_and_agent_choice_is_feasible(seed, chains, objective, grouped):
+    """All nine registry variants, both agent choices, on random instances of every shape
+    (several linked skills, initial ``next``, agent transfer matrices, zero times, tickets as
+    blocks or as arbitrary components): the registry's evaluator accepts every plan."""
+    inst = random_instance(seed, n_tasks=(1, 9), chain_skills=chains, p_link=0.6,
+                           group_size=3 if grouped else None)
+    for name in VARIANTS:
+        for choice in CHOICES:
+            try:
+                res = registry.solve(name, inst, objective, agent_choice=choice)
+            except InfeasibleInstance:  # pragma: no cover - the rules report it as a status
+                raise
+            _check_result(inst, res, objective)
+
+
+@pytest.mark.parametrize("seed", [3, 11])
+@pytest.mark.parametrize("agents", [None, {"DR": 4, "HW": 4, "WR": 2, "WS": 1}])
+def test_every_variant_is_feasible_on_datacenter_instances(seed, agents):
+    from matap.datacenter import generate
+
+    inst = generate(12, seed=seed, agents=agents, stagger=5.0)
+    for name in VARIANTS:
+        for choice in CHOICES:
+            _check_result(inst, registry.solve(name, inst, "cmax", agent_choice=choice), "cmax")
+
+
+def test_unknown_reading_or_agent_choice_names_the_value():
+    inst = parallel_machines([1, 2], 1)
+    with pytest.raises(ValueError, match="reading"):
+        solve_rule(inst, "cmax", "fcfs", reading="sideways")
+    with pytest.raises(ValueError, match="agent_choice"):
+        solve_rule(inst, "cmax", "fcfs", agent_choice="random")
+
+
+# ---------------------------------------------------------------- insertion: the timetable
+def _bindings(inst: Instance, placed: dict[int, tuple[int, ...]], t: int):
+    """Independent oracle of the allowed agents of t per required skill, from the placements
+    so far: the agent of t's s-predecessor or the agent whose initial ``next`` is t (forced);
+    else every agent of s not bound (no placed task of it with an unplaced s-successor, no
+    unplaced initial ``next``). Returns (skill, agents, after_last_only) per required skill."""
+    out = []
+    for s in np.flatnonzero(inst.required[t]).tolist():
+        u = int(inst.pred[s, t])
+        forced = None
+        if u >= 0:
+            forced = next(a for a in placed[u] if inst.agent_skill[a] == s)
+        for a in np.flatnonzero(inst.next_task == t).tolist():
+            if inst.agent_skill[a] == s:
+                forced = a
+        if forced is not None:
+            out.append((s, [forced], True))
+            continue
+        free = []
+        for a in np.flatnonzero(inst.agent_skill == s).tolist():
+            nt = int(inst.next_task[a])
+            if nt >= 0 and nt not in placed:
+                continue
+            if any(a in ag and inst.succ[s, u] >= 0 and int(inst.succ[s, u]) not in placed
+                   for u, ag in placed.items()):
+                continue
+            free.append(a)
+        out.append((s, free, bool(inst.succ[s, t] >= 0)))
+    return out
+
+
+def _fits(inst: Instance, snap, a: int, pos: int, t: int, y: float) -> bool:
+    """Brute-force timetable check: does t, started at y at position ``pos`` of agent a's
+    timetable ``snap[a]`` (a list of (task, start, end)), leave every task where it was? The
+    agent must reach t in time, reach its next task in time, not split one of its chains or
+    come before its initial ``next``, and not go in front of a task starting at y."""
+    seq = snap[a]
+    m = inst.agent_transfer(a)
+    d = float(inst.duration[t])
+    s = int(inst.agent_skill[a])
+    if pos == 0:
+        if inst.next_task[a] >= 0 and seq:
+            return False
+        arrive = float(inst.ready[a] + inst.initial_transfer[a, t])
+    else:
+        u, _, zu = seq[pos - 1]
+        if inst.succ[s, u] >= 0 and inst.succ[s, u] != t:
+            return False
+        arrive = zu + float(m[u, t])
+    if y < arrive - 1e-9:
+        return False
+    if pos < len(seq):
+        v, yv, _ = seq[pos]
+        if y + d + float(m[t, v]) > yv + 1e-9 or y >= yv - 1e-12:
+            return False
+    return True
+
+
+def _earliest_by_brute_force(inst, snap, t, allowed):
+    """Earliest start of t over every agent per skill and every position, and per skill the
+    agents that can be there then (candidate starts: every arrival time)."""
+    cands = set()
+    for _, agents, last in allowed:
+        for a in agents:
+            seq = snap[a]
+            for pos in ([len(seq)] if last else range(len(seq) + 1)):
+                if pos == 0:
+                    cands.add(float(inst.ready[a] + inst.initial_transfer[a, t]))
+                else:
+                    u, _, zu = seq[pos - 1]
+                    cands.add(zu + float(inst.agent_transfer(a)[u, t]))
+    for y in sorted(cands):
+        ok = []
+        for _, agents, last in allowed:
+            fit = [a for a in agents
+                   if any(_fits(inst, snap, a, pos, t, y)
+                          for pos in ([len(snap[a])] if last else range(len(snap[a]) + 1)))]
+            ok.append(fit)
+        if all(ok):
+            return y, ok
+    raise AssertionError("no start found")  # the last positions are unbounded
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6), chains=st.sampled_from(["one", "several"]),
+       rule=st.sampled_from(RULES), grouped=st.booleans())
+def test_insertion_never_delays_and_takes_the_earliest_fit(seed, chains, rule, grouped):
+    """Property against a brute-force timetable check, after every placement: the tasks
+    already placed keep their times; the new task starts at the earliest time that every
+    required skill can meet without delaying anything (all agents, all positions tried); each
+    skill got the lowest-index agent able to be there then; every agent's timetable is a valid
+    timetable of its sequence; and the evaluator's times are never later than the internal
+    ones."""
+    doc = random_instance_dict(seed, n_tasks=(2, 10), chain_skills=chains, p_link=0.5,
+                               integer=bool(seed % 2), group_size=3 if grouped else None)
+    inst = Instance.from_dict(doc)
+    try:
+        state = State(inst, safe=True)
+    except InfeasibleInstance:
+        return
+    snap = [[] for _ in range(inst.n_agents)]
+    placed: dict[int, tuple[int, ...]] = {}
+    times: dict[int, tuple[float, float]] = {}
+
+    def check(t, tt):
+        allowed = _bindings(inst, placed, t)
+        y_star, ok = _earliest_by_brute_force(inst, snap, t, allowed)
+        y = tt.start[t]
+        assert y == pytest.approx(y_star, abs=1e-7)
+        agents = [a for a in range(inst.n_agents) if t in tt.seq[a]]
+        for (_, _, _), fit, a in zip(allowed, ok, agents, strict=True):
+            assert a == min(fit)
+        for u, (yu, zu) in times.items():  # nothing placed before moved
+            assert (tt.start[u], tt.end[u]) == (yu, zu)
+        times[t] = (tt.start[t], tt.end[t])
+        placed[t] = tuple(agents)
+        for a in range(inst.n_agents):  # a valid timetable of each agent's sequence
+            seq = tt.seq[a]
+            m = inst.agent_transfer(a)
+            prev_end = float(inst.ready[a])
+            for i, v in enumerate(seq):
+                arrive = prev_end + (float(inst.initial_transfer[a, v]) if i == 0
+                                     else float(m[seq[i - 1], v]))
+                assert tt.start[v] >= arrive - 1e-7
+                prev_end = tt.end[v]
+            snap[a] = [(v, tt.start[v], tt.end[v]) for v in seq]
+
+    tt, _ = decode_insert(state, priority_order(inst, rule)[0], "join", trace=check)
+    assert len(times) == inst.n_tasks
+    sch = evaluate(inst, tt.plan())
+    assert sch.feasible, sch.reason
+    start, end = tt.times()
+    assert np.all(sch.end <= end + 1e-7)
 
 
 @settings(max_examples=40, deadline=None)
@@ -277,7 +452,8 @@ def _components(inst: Instance) -> list[set[int]]:
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 10**6))
 def test_unlabelled_tickets_are_precedence_components(seed):
-    inst = random_instance(seed, n_tasks=(1, 10), p_link=0.5)
+    doc = random_instance_dict(seed, n_tasks=(1, 10), p_link=0.5)
+    inst = Instance.from_dict(doc)
     tk = tickets(inst)
     groups = [set(g.tolist()) for g in tk.groups]
     assert sorted(map(sorted, groups)) == sorted(map(sorted, _components(inst)))
@@ -294,10 +470,32 @@ def test_unlabelled_tickets_are_precedence_components(seed):
     for rule in RULES:
         order, _ = priority_order(inst, rule)
         assert sorted(order.tolist()) == list(range(inst.n_tasks))
-    p = tk.processing
+    # the rules' ticket order against processing times computed from the document itself:
+    # durations plus, per link on skill s, the mean over the s-agents of their transfer time
+    comps = sorted(_components(inst), key=min)
+    tid = [t["id"] for t in doc["tasks"]]
+    dur = {t["id"]: t["duration"] for t in doc["tasks"]}
+    skill_of = {a["id"]: a["skill"] for a in doc["agents"]}
+    own = doc.get("agent_transfer", {})
+    proc = []
+    for comp in comps:
+        ids = {tid[t] for t in comp}
+        p = sum(dur[i] for i in ids)
+        for link in doc["precedence"]:
+            if link["before"] in ids:
+                u, v = tid.index(link["before"]), tid.index(link["after"])
+                mats = [own[a] if a in own else doc["transfer"][link["skill"]]
+                        for a, sk in skill_of.items() if sk == link["skill"]]
+                p += sum(m[u][v] for m in mats) / len(mats)
+        proc.append(p)
+    assert tk.processing.tolist() == pytest.approx(proc)
     for rule, sign in (("spt", 1), ("lpt", -1)):
-        ko = tk.order(rule)
-        assert np.all(np.diff(sign * p[ko]) >= -1e-12)
+        expect = sorted(range(len(comps)), key=lambda k: (sign * proc[k], k))
+        first = [inst.task_ids[min(c)] for c in comps]
+        got = priority_order(inst, rule)[1]
+        assert sorted(got) == sorted(first)
+        # equal processing times (within rounding) may come in either order
+        assert [round(proc[first.index(n)], 9) for n in got] == [round(proc[k], 9) for k in expect]
 
 
 # ---------------------------------------------------------------- command line
