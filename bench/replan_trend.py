@@ -27,8 +27,9 @@ def measure(n_instances: int = 12, tickets: int = 40, variance: str = "high",
             seed: int = 0, stable_tickets: bool = True) -> dict:
     """Per threshold: mean regret (%), mean re-plans, per-instance regrets; and the trend."""
     from matap import datacenter as dc
+    from matap import methods
     from matap.plan import evaluate
-    from matap.simulate import objective_of, registry_solver, simulate
+    from matap.simulate import objective_of, simulate
     from matap.uncertainty import realize
 
     from .presets import PAPER_AGENTS
@@ -38,16 +39,16 @@ def measure(n_instances: int = 12, tickets: int = 40, variance: str = "high",
     per: dict[str, dict[str, list[float]]] = {threshold_label(t): {"regret": [], "replans": []}
                                              for t in thresholds}
     t0 = time.perf_counter()
-    solver = registry_solver(method, seed=seed)
+    future = methods.solver(method, seed=seed)
     for k in range(n_instances):
         s = SEED0 + 1000 * tickets + k
         name = dc.instance_name(tickets, agents, s)
         est = dc.generate(tickets, agents=agents, seed=s, name=name)
         true = realize(est, variance, truth_seed(name, seed))
-        h = objective_of(true, evaluate(true, solver(true, objective)).end, objective)
+        h = objective_of(true, evaluate(true, future(true, objective)).end, objective)
+        solver, _ = methods.replanning_solvers(method, est, stable_tickets=stable_tickets, seed=seed)
         for t in thresholds:
-            r = simulate(est, true, method, objective, threshold=t, seed=seed, hindsight=h,
-                         stable_tickets=stable_tickets)
+            r = simulate(est, true, solver, objective, threshold=t, hindsight=h)
             per[threshold_label(t)]["regret"].append(float(r.regret))
             per[threshold_label(t)]["replans"].append(float(r.n_replans))
     rows = {lab: {"regret": float(np.mean(v["regret"])), "replans": float(np.mean(v["replans"])),

@@ -105,8 +105,9 @@ class Group:
 
 def run_group(g: Group) -> list[dict[str, Any]]:
     """Draw the true times once, compute hindsight once, simulate every threshold of ``g``."""
+    from matap import methods
     from matap.instance import Instance
-    from matap.simulate import objective_of, registry_solver, simulate
+    from matap.simulate import objective_of, simulate
     from matap.uncertainty import realize
 
     est = Instance.load(g.path)
@@ -117,20 +118,20 @@ def run_group(g: Group) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     try:
         true = realize(est, g.variance, ts)
+        solver, future = methods.replanning_solvers(g.method, est, time_limit=g.time_limit,
+                                                    seed=g.seed)
         h = g.hindsight
         if h is None:
             from matap.plan import evaluate
 
-            solver = registry_solver(g.method, time_limit=g.time_limit, seed=g.seed)
-            h = objective_of(true, evaluate(true, solver(true, g.objective)).end, g.objective)
+            h = objective_of(true, evaluate(true, future(true, g.objective)).end, g.objective)
     except Exception as e:  # recorded, not raised: one failure must not stop the sweep
         return [{**base, "threshold": threshold_label(t), "error": _last_line(e)}
                 for t in g.thresholds]
     for t in g.thresholds:
         t0 = time.perf_counter()
         try:
-            r = simulate(est, true, g.method, g.objective, threshold=t, time_limit=g.time_limit,
-                         seed=g.seed, hindsight=h)
+            r = simulate(est, true, solver, g.objective, threshold=t, hindsight=h)
         except Exception as e:
             rows.append({**base, "threshold": threshold_label(t), "hindsight": h,
                          "time_s": round(time.perf_counter() - t0, 4), "error": _last_line(e)})

@@ -148,7 +148,7 @@ class _Search:
 def search(inst: Instance, objective: str, *, time_limit: float | None = None,
            node_limit: int | None = None) -> tuple[_Search, State]:
     """Run the branch and bound; returns the search record and the root state."""
-    deadline = time.perf_counter() + (time_limit if time_limit else float("inf"))
+    deadline = time.perf_counter() + (float("inf") if time_limit is None else time_limit)
     root = State(inst, safe=False)
     srch = _Search(inst, objective, deadline, node_limit)
     const = float(inst.ready.sum()) if objective == "csum" else float(inst.ready.max(initial=0.0))
@@ -157,7 +157,7 @@ def search(inst: Instance, objective: str, *, time_limit: float | None = None,
 
 
 def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
-          node_limit: int | None = None, **_: object) -> Result:
+          node_limit: int | None = None) -> Result:
     """Exact optimum by exhaustive search (status ``optimal`` or ``infeasible`` when complete)."""
     t0 = time.perf_counter()
     srch, root = search(inst, objective, time_limit=time_limit, node_limit=node_limit)

@@ -107,8 +107,8 @@ def choose(state: State, key: np.ndarray) -> tuple[int, tuple[int, ...]]:
     return t, state.earliest_agents(t)
 
 
-def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
-          **_: object) -> Result:
+def solve(inst: Instance, objective: str, *, time_limit: float | None = None,
+          seed: int = 0) -> Result:
     """Earliest-completion greedy construction (``time_limit`` and ``seed`` unused).
 
     Returns a :class:`~matap.result.Result` with status ``feasible`` (or ``infeasible`` with no

@@ -26,3 +26,18 @@ class FormatError(MatapInputError):
         self.where = where
         self.detail = message
         super().__init__(f"{where}: {message}" if where else message)
+
+
+class OptionError(MatapInputError):
+    """An option that a method does not declare (``matap.methods.check_options``).
+
+    ``option`` is the option's name (the command line turns it into its flag), ``detail`` the
+    rest of the message.
+    """
+
+    def __init__(self, method: str, option: str, accepted: tuple[str, ...]):
+        self.method = method
+        self.option = option
+        self.detail = (f"method {method!r} has no option {option!r} "
+                       f"(its options: {', '.join(accepted) or 'none'})")
+        super().__init__(f"option {option}: {self.detail}")

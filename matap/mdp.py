@@ -31,11 +31,12 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from .enums import Objective, as_objective
 from .feasibility import ChainStructure, SearchLimit
 from .instance import Instance
 from .plan import Plan
 
-OBJECTIVES = ("cmax", "csum")
+OBJECTIVES = tuple(Objective)  # ("cmax", "csum") as str-valued enum members
 ROOT_NODE_LIMIT = 200_000  # completability search at the initial state
 STEP_NODE_LIMIT = 20_000  # per look-ahead; beyond it a task is withheld (never a dead end)
 
@@ -53,12 +54,10 @@ class DeadEnd(Exception):
     """Tasks remain but no valid action exists (only possible with ``safe=False``)."""
 
 
-def check_objective(objective: str) -> str:
-    if objective not in OBJECTIVES:
-        from .errors import MatapInputError
-
-        raise MatapInputError(f"objective: must be cmax or csum, got {objective!r}")
-    return objective
+def check_objective(objective: str) -> Objective:
+    """``objective`` as an :class:`~matap.enums.Objective`; MatapInputError naming the value
+    when it is neither ``cmax`` nor ``csum``."""
+    return as_objective(objective)
 
 
 class State:

@@ -5,9 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from .enums import Objective, Status
 from .plan import Plan
 
-STATUSES = ("optimal", "feasible", "infeasible", "unknown")
+STATUSES = tuple(Status)  # ("optimal", "feasible", "infeasible", "unknown") as str-valued members
 
 
 @dataclass
@@ -20,17 +21,22 @@ class Result:
     """
 
     method: str
-    objective: str
+    objective: Objective
     plan: Plan | None
     value: float | None
     bound: float | None
-    status: str
+    status: Status
     time_s: float
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.status not in STATUSES:
-            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+        try:
+            self.status = Status(self.status)
+        except ValueError:
+            raise ValueError(f"status must be one of {[str(s) for s in STATUSES]}, "
+                             f"got {self.status!r}") from None
+        if self.objective in tuple(Objective):
+            self.objective = Objective(self.objective)
 
     def to_json(self, plan_path: str | None = None) -> dict[str, Any]:
         return {

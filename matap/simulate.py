@@ -63,10 +63,11 @@ decide). Several completions at the same instant give one re-plan.
 Dynamic arrivals: a ticket listed in ``arrivals`` (see :func:`parse_arrivals`) is held back
 until its release time; then a re-plan (always, with ``plan once`` too) adds its tasks.
 
-Methods: any registry method plans and re-plans. The dispatching rules re-plan with the
-priorities of the whole tickets (:func:`stable_rule_solver`; docs/replanning.md shows why: ranked
-by what is left of it, LPT pushes a ticket in progress to the end of its list while the ticket's
-delivery robot idles).
+Methods: any solver ``(instance, objective) -> Plan`` plans and re-plans; by name through
+:func:`matap.methods.replanning_solvers`, with which the dispatching rules re-plan with the
+priorities of the whole tickets (:func:`matap.heuristics.replanning.stable_rule_solver`;
+docs/replanning.md shows why: ranked by what is left of it, LPT pushes a ticket in progress to
+the end of its list while the ticket's delivery robot idles).
 
 Regret: ``hindsight`` is the same method on the true instance (looking into the future; with
 arrivals, every ticket known at time 0), ``regret = 100 (realized - hindsight) / hindsight``.
@@ -78,7 +79,7 @@ import dataclasses
 import heapq
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -266,65 +267,6 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a)
     a.setflags(write=False)
     return a
-
-
-def registry_solver(method: str, *, time_limit: float | None = None, seed: int = 0,
-                    **options: Any) -> Solver:
-    """A solver calling ``registry.solve(method, ...)``; raises RuntimeError without a plan."""
-    from matap import methods as registry
-
-    registry.get(method)  # unknown method: MatapInputError now
-
-    def solve(inst: Instance, objective: str) -> Plan:
-        res = registry.solve(method, inst, objective, time_limit=time_limit, seed=seed, **options)
-        if res.plan is None:
-            raise RuntimeError(f"method {method} returned no plan ({res.status})")
-        return res.plan
-
-    return solve
-
-
-RULES = ("fcfs", "spt", "lpt")
-
-
-def stable_rule_solver(rule: str, reference: Instance) -> Solver:
-    """Dispatching rule ``rule`` whose ticket priorities stay those of the whole tickets of
-    ``reference`` (the estimates of the full instance) when it re-plans.
-
-    On a re-planning instance a ticket in progress has lost its finished tasks; ordering it by
-    what is left would move it (LPT: to the end of the list, while its delivery robot is bound
-    to it and idles), so the rule here orders the tickets of the instance it is given by the
-    aggregated processing time of the *whole* ticket (labels of ``reference``; a group without
-    a label there keeps its own), ties in instance order, and completes the plan with
-    :func:`matap.heuristics.rules.decode` (safe MDP, earliest agents, the rule's fallback). On
-    an instance of whole tickets this is exactly the registry's rule.
-    """
-    from matap.heuristics._tickets import tickets
-    from matap.heuristics.rules import decode
-    from matap.mdp import InfeasibleInstance, State
-
-    if rule not in RULES:
-        raise ValueError(f"rule must be one of {RULES}, got {rule!r}")
-    ref = tickets(reference)
-    whole = dict(zip(ref.names, ref.processing.tolist(), strict=True))
-
-    def solve(inst: Instance, objective: str) -> Plan:
-        tk = tickets(inst)
-        if rule == "fcfs":
-            korder = np.arange(len(tk.groups), dtype=np.int64)
-        else:
-            p = np.asarray([whole.get(n, float(q)) for n, q in
-                            zip(tk.names, tk.processing.tolist(), strict=True)])
-            korder = np.argsort(p if rule == "spt" else -p, kind="stable").astype(np.int64)
-        try:
-            state = State(inst, safe=True)
-        except InfeasibleInstance as e:
-            raise RuntimeError(f"method {rule} returned no plan (infeasible: {e})") from None
-        decode(state, tk.task_order(korder))
-        return state.plan(method=rule, stable_tickets=True)
-
-    solve.__name__ = rule
-    return solve
 
 
 def objective_of(inst: Instance, end: np.ndarray, objective: str) -> float:
@@ -656,33 +598,31 @@ class Simulation:
             st.queue = []
 
 
-def simulate(est: Instance, true: Instance, method: str | Solver, objective: str, *,
+def simulate(est: Instance, true: Instance, solver: Solver, objective: str, *,
              threshold: float | None = 10.0, arrivals: Sequence[Arrival] = (),
-             time_limit: float | None = None, seed: int = 0, hindsight: bool | float = True,
-             options: Mapping[str, Any] | None = None, stable_tickets: bool = True,
+             hindsight: bool | float | Solver = True,
              keep_instances: bool = False) -> SimulationResult:
-    """Execute ``method``'s plans of ``est`` on the true times ``true`` (module docstring).
+    """Execute ``solver``'s plans of ``est`` on the true times ``true`` (module docstring).
 
     Parameters
     ----------
     est, true
-        The estimates (what the method sees) and the true times (same structure, e.g. from
+        The estimates (what the solver sees) and the true times (same structure, e.g. from
         :func:`matap.uncertainty.realize`).
-    method
-        A registry name (``registry.solve`` with ``time_limit``, ``seed`` and ``options``) or a
-        callable ``(instance, objective) -> Plan``.
+    solver
+        A callable ``(instance, objective) -> Plan`` (:class:`matap.methods.PlanSolver`) that
+        plans and re-plans; for a registered method by name, see
+        :func:`matap.methods.replanning_solvers` (the rules then keep the whole tickets'
+        priorities) or :func:`matap.methods.solver`. Its ``__name__`` names the result.
     threshold
         Re-plan when a completion deviates from the prediction by more than this (instance time
         unit); None plans once (releases still re-plan).
     arrivals
         Tickets held back until their release (:func:`parse_arrivals`).
     hindsight
-        True: also solve ``true`` with the method (looking into the future); a number: use it
-        as the hindsight value; False: none (regret None).
-    stable_tickets
-        For the rules fcfs/spt/lpt: re-plan with the whole tickets' priorities
-        (:func:`stable_rule_solver`); False re-runs the registry's rule on each re-planning
-        instance as it is (a ticket in progress is then ranked by what is left of it).
+        True: also solve ``true`` with ``solver`` (looking into the future); a solver: solve
+        ``true`` with that one; a number: use it as the hindsight value; False: none (regret
+        None).
 
     Returns
     -------
@@ -693,25 +633,22 @@ def simulate(est: Instance, true: Instance, method: str | Solver, objective: str
     check_objective(objective)
     check_same_structure(est, true)
     if threshold is not None and not (math.isfinite(threshold) and threshold >= 0):
-        raise MatapInputError(f"--replan-threshold: must be a number >= 0, got {threshold}")
-    name = method if isinstance(method, str) else getattr(method, "__name__", "custom")
-    if isinstance(method, str):
-        solver = registry_solver(method, time_limit=time_limit, seed=seed, **dict(options or {}))
-        future = solver
-        if method in RULES and stable_tickets:
-            solver = stable_rule_solver(method, est)
-    else:
-        solver = future = method
+        raise MatapInputError(f"threshold: must be a number >= 0, got {threshold}")
+    if isinstance(solver, str):
+        raise TypeError("simulate() takes a solver, not a method name: "
+                        "see matap.methods.replanning_solvers")
+    name = getattr(solver, "__name__", "custom")
+    future = solver if hindsight is True else hindsight
     t0 = time.perf_counter()
     sim = Simulation(est, true, solver, objective, threshold=threshold, arrivals=arrivals,
                      keep_instances=keep_instances)
     sim.run()
     realized = objective_of(true, sim.end, objective)
     h: float | None
-    if hindsight is True:
-        h = objective_of(true, evaluate(true, future(true, objective)).end, objective)
-    elif hindsight is False:
+    if hindsight is False:
         h = None
+    elif callable(future):
+        h = objective_of(true, evaluate(true, future(true, objective)).end, objective)
     else:
         h = float(hindsight)
     res = SimulationResult(

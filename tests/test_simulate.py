@@ -22,6 +22,7 @@ from matap import datacenter as dc
 from matap import methods as registry
 from matap.cli import main
 from matap.errors import MatapInputError
+from matap.heuristics.replanning import stable_rule_solver
 from matap.instance import Instance
 from matap.plan import Plan, evaluate
 from matap.randgen import random_instance
@@ -31,9 +32,14 @@ from matap.simulate import (
     parse_arrivals,
     release_times,
     simulate,
-    stable_rule_solver,
 )
 from matap.uncertainty import Spread, realize
+
+
+def sim(est, true, method, objective, **kw):
+    """simulate() with method ``method`` by name (the rules keep the whole tickets' priorities)."""
+    solver, future = registry.replanning_solvers(method, est)
+    return simulate(est, true, solver, objective, hindsight=kw.pop("hindsight", future), **kw)
 
 ZERO = Spread(0.0, 0.0, 0.0, 0.0)
 SMALL = {"DR": 3, "HW": 3, "WR": 1, "WS": 1}
@@ -93,7 +99,7 @@ def test_zero_variance_gives_zero_regret_and_no_replan(dc12, method, objective):
     plan = registry.solve(method, dc12, objective).plan
     sch = evaluate(dc12, plan)
     for threshold in (None, 0.0, 7.5):
-        r = simulate(dc12, true, method, objective, threshold=threshold)
+        r = sim(dc12, true, method, objective, threshold=threshold)
         assert r.n_replans == 0 and r.regret == 0.0
         assert r.realized == pytest.approx(sch.objective(objective), abs=1e-9)
         np.testing.assert_allclose(r.start, sch.start, atol=1e-9)
@@ -107,7 +113,7 @@ def test_zero_variance_gives_zero_regret_and_no_replan(dc12, method, objective):
 def test_executed_schedule_respects_true_times(dc12, variance, threshold):
     true = realize(dc12, variance, 3)
     for method, objective in (("lpt", "cmax"), ("spt", "csum")):
-        r = simulate(dc12, true, method, objective, threshold=threshold)
+        r = sim(dc12, true, method, objective, threshold=threshold)
         assert_physical(true, r)
         assert check_execution(true, r, replan_times=[p.time for p in r.replans]) == []
         # never better than equation (1) on the executed sequences, which realized is judged by
@@ -118,7 +124,7 @@ def test_executed_schedule_respects_true_times(dc12, variance, threshold):
 
 def test_check_execution_catches_violations(dc8):
     true = realize(dc8, "high", 1)
-    r = simulate(dc8, true, "lpt", "cmax", threshold=0.0)
+    r = sim(dc8, true, "lpt", "cmax", threshold=0.0)
     assert check_execution(true, r) == []
     v = int(np.argmax(r.start))  # the last task: move it earlier than its agents can be there
     bad = dataclasses.replace(r, start=r.start.copy(), end=r.end.copy())
@@ -141,7 +147,7 @@ def test_random_instances_every_shape(seed, threshold, method, objective):
     true = realize(est, "high", seed)
     if registry.solve("fcfs", est, objective).plan is None:
         return  # no feasible plan at all (random instances may have none)
-    r = simulate(est, true, method, objective, threshold=threshold, keep_instances=True)
+    r = sim(est, true, method, objective, threshold=threshold, keep_instances=True)
     assert_physical(true, r)
     assert len(r.meta["_instances"]) == r.n_replans + 1
     for inst in r.meta["_instances"][1:]:
@@ -171,7 +177,7 @@ def test_exact_hindsight_is_never_beaten(seed, threshold):
     true = realize(est, "high", seed + 1)
     if registry.solve("fcfs", est, "csum").plan is None:
         return
-    r = simulate(est, true, "enum", "csum", threshold=threshold)
+    r = sim(est, true, "enum", "csum", threshold=threshold)
     assert r.realized >= r.hindsight - 1e-6
     assert_physical(true, r)
 
@@ -179,7 +185,7 @@ def test_exact_hindsight_is_never_beaten(seed, threshold):
 # ---------------------------------------------------------------------------- thresholds
 def test_threshold_zero_replans_at_every_deviation(dc12):
     true = realize(dc12, "high", 7)
-    r = simulate(dc12, true, "spt", "csum", threshold=0.0)
+    r = sim(dc12, true, "spt", "csum", threshold=0.0)
     times = {p.time for p in r.replans}
     assert r.n_replans > 0
     for c in r.completions:
@@ -193,7 +199,7 @@ def test_threshold_zero_replans_at_every_deviation(dc12):
 @pytest.mark.parametrize("threshold", [2.0, 7.5])
 def test_replans_exactly_when_deviation_exceeds_threshold(dc12, threshold):
     true = realize(dc12, "high", 8)
-    r = simulate(dc12, true, "lpt", "cmax", threshold=threshold)
+    r = sim(dc12, true, "lpt", "cmax", threshold=threshold)
     times = {p.time for p in r.replans}
     for c in r.completions:
         if abs(c.deviation) > threshold + 1e-9 and unstarted_at(r, c.time):
@@ -205,11 +211,11 @@ def test_replans_exactly_when_deviation_exceeds_threshold(dc12, threshold):
 def test_lower_threshold_never_fewer_first_replans(dc12):
     """A huge threshold is planning once; a threshold of 0 re-plans at the first deviation."""
     true = realize(dc12, "high", 9)
-    once = simulate(dc12, true, "lpt", "cmax", threshold=None)
-    huge = simulate(dc12, true, "lpt", "cmax", threshold=1e9)
+    once = sim(dc12, true, "lpt", "cmax", threshold=None)
+    huge = sim(dc12, true, "lpt", "cmax", threshold=1e9)
     assert huge.n_replans == 0 and huge.realized == once.realized
     np.testing.assert_array_equal(huge.start, once.start)
-    zero = simulate(dc12, true, "lpt", "cmax", threshold=0.0)
+    zero = sim(dc12, true, "lpt", "cmax", threshold=0.0)
     first_dev = min(c.time for c in once.completions if abs(c.deviation) > 1e-9)
     assert zero.replans[0].time == first_dev
 
@@ -218,7 +224,7 @@ def test_plan_once_predictions_are_the_plan(dc8):
     true = realize(dc8, "high", 2)
     plan = registry.solve("spt", dc8, "csum").plan
     pred = evaluate(dc8, plan).end
-    r = simulate(dc8, true, "spt", "csum", threshold=None)
+    r = sim(dc8, true, "spt", "csum", threshold=None)
     for c in r.completions:
         assert c.predicted == pytest.approx(pred[c.task])
     # plan once: each agent does exactly its planned sequence
@@ -329,7 +335,7 @@ def test_arrivals_are_scheduled(dc12):
     assert held.sum() == sum(t in {labels[i] for i in (2, 5, 7, 9)} for t in dc12.tickets)
     for variance, threshold in ((ZERO, None), ("high", None), ("high", 5.0)):
         true = realize(dc12, variance, 4)
-        r = simulate(dc12, true, "spt", "csum", threshold=threshold, arrivals=arrivals)
+        r = sim(dc12, true, "spt", "csum", threshold=threshold, arrivals=arrivals)
         assert_physical(true, r, release)
         arr = [p for p in r.replans if p.reason == "arrival"]
         assert [p.time for p in arr] == [30.0, 75.5, 5000.0]

@@ -71,7 +71,8 @@ def test_folder_run_rows_report_and_resume(folder, tmp_path, monkeypatch):
              and x["objective"] == "cmax")
     est = Instance.load(folder / f"{r['instance']}.json")
     true = realize(est, "high", table2.truth_seed(r["instance"], 0))
-    sim = simulate(est, true, "lpt", "cmax", threshold=10.0)
+    solver, future = registry.replanning_solvers("lpt", est)
+    sim = simulate(est, true, solver, "cmax", threshold=10.0, hindsight=future)
     assert float(r["realized"]) == pytest.approx(sim.realized, abs=1e-5)
     assert int(r["replans"]) == sim.n_replans
     text = (out / "report.md").read_text().splitlines()

@@ -54,8 +54,9 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from matap import methods as registry
+    from matap import methods
     from matap.commands._common import emit_json, positive_float
+    from matap.commands._methods import check_method
     from matap.errors import MatapInputError
     from matap.instance import Instance
     from matap.mdp import check_objective
@@ -64,7 +65,7 @@ def run(args) -> int:
 
     check_objective(args.objective)
     positive_float("--time-limit", args.time_limit)
-    registry.get(args.method)  # unknown method: exit 2 before reading anything
+    check_method(args.method, {})  # unknown method: exit 2 before reading anything
     if args.truth is None:
         spread(args.variance)
     if args.replan_threshold is not None and not args.replan_threshold >= 0:
@@ -92,10 +93,13 @@ def run(args) -> int:
         opts["checkpoint"] = args.checkpoint
     if args.samples is not None:
         opts["samples"] = args.samples
+    check_method(args.method, opts)  # an option the method does not take: exit 2
+    solver, future = methods.replanning_solvers(
+        args.method, est, stable_tickets=not args.plain_rules, time_limit=args.time_limit,
+        seed=args.seed, **opts)
     try:
-        res = simulate(est, true, args.method, args.objective, threshold=threshold,
-                       arrivals=arrivals, time_limit=args.time_limit, seed=args.seed,
-                       options=opts, stable_tickets=not args.plain_rules)
+        res = simulate(est, true, solver, args.objective, threshold=threshold,
+                       arrivals=arrivals, hindsight=future)
     except RuntimeError as e:  # the method found no plan (an infeasible instance)
         import sys
 
