@@ -736,8 +736,7 @@ def polish(inst: Instance, plan: Plan, objective: str, *, time_limit: float | No
 
 def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
           iterations: int | None = None, check: bool = False, restart_after: int = 400,
-          temperature: float | None = None, start: str | None = None,
-          **_: object) -> Result:
+          temperature: float | None = None, start: str | None = None) -> Result:
     """Local search from the best of fcfs/spt/lpt/greedy for ``objective``.
 
     The rules start as their priority list with earliest agents; greedy as its plan (exact
@@ -767,10 +766,10 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
                       "feasible", time.perf_counter() - t0, {"start": None})
     starts: list[tuple[Solution, str]] = []
     if start is not None:
-        from matap import methods as registry
+        from matap import methods
 
         budget = None if deadline == float("inf") else (deadline - time.perf_counter()) / 2
-        res = registry.solve(start, inst, objective, time_limit=budget, seed=seed)
+        res = methods.solve(start, inst, objective, time_limit=budget, seed=seed)
         if res.plan is None:
             raise RuntimeError(f"start method {start} returned no plan ({res.status})")
         starts += _starts_from_plan(srch, res.plan, start)

@@ -342,7 +342,7 @@ def solve_rule(inst: Instance, objective: str, rule: str, reading: str = "insert
 
 def _solver(rule: str, reading: str):
     def solve(inst: Instance, objective: str, *, time_limit: float | None = None,
-              seed: int = 0, agent_choice: str | None = None, **_: object) -> Result:
+              seed: int = 0, agent_choice: str | None = None) -> Result:
         return solve_rule(inst, objective, rule, reading, agent_choice)
 
     what = {"fcfs": "First Come First Serve (tickets in the instance's order)",
