@@ -133,9 +133,15 @@ def gap_summary(blocks: list[Block], objectives: Sequence[str]) -> list[str]:
 def write_report(out: Path, blocks: list[Block], *, title: str, command: str,
                  notes: Sequence[str] = (), instances_dir: Path | None = None,
                  gantt: bool = True, gap_table: bool = False) -> Path:
-    """Write ``out/report.md`` (and its PNG charts beside it); returns the report's path."""
+    """Write ``out/report.md`` (and its PNG charts beside it); returns the report's path.
+
+    ``command`` is the exact command line (:func:`matap.bench.header.command_line`); the header
+    adds the measured machine line.
+    """
+    from .header import report_header
+
     out = Path(out)
-    lines = [f"# {title}", "", "Produced by:", "", "```", command, "```", ""]
+    lines = report_header(title, command)
     lines += list(notes)
     if notes:
         lines.append("")
@@ -179,59 +185,109 @@ def write_report(out: Path, blocks: list[Block], *, title: str, command: str,
     return path
 
 
+def size_groups(sizes: Sequence[int], spread: float = 0.15) -> dict[int, int]:
+    """Group nearby instance sizes (the task count of one ticket count varies a little): sorted,
+    a new group starts where a size exceeds the group's first by more than ``spread``. Returns
+    size -> group index."""
+    out: dict[int, int] = {}
+    first, g = None, -1
+    for n in sorted(set(sizes)):
+        if first is None or n > first * (1 + spread):
+            first, g = n, g + 1
+        out[n] = g
+    return out
+
+
 def _charts(out: Path, rows: list[dict[str, str]]) -> list[tuple[str, str]]:
-    """Gap against size and time against size (one line per method), when sizes vary."""
+    """Per objective, against size (one line per method, in its fixed colour): the gap to the
+    best bound where some method proved a bound, else the change against FCFS; and the time.
+    Nearby sizes are pooled (:func:`size_groups`), x at the group's mean task count."""
     sizes = sorted({int(r["n_tasks"]) for r in rows if r.get("n_tasks")})
-    if len(sizes) < 2:
+    group = size_groups(sizes)
+    if len(set(group.values())) < 2:
         return []
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .style import FONT, integer_axis, method_style
+
     made = []
     for obj in ("cmax", "csum"):
-        rs = [r for r in rows if r["objective"] == obj]
+        rs = [r for r in rows if r["objective"] == obj and r.get("n_tasks")]
         if not rs:
             continue
         by_inst: dict[str, list] = defaultdict(list)
         for r in rs:
             by_inst[r["instance"]].append(r)
-        bb = {}
+        bb, fcfs = {}, {}
         for inst, lst in by_inst.items():
             b = [_f(r["bound"]) for r in lst if _f(r["bound"]) is not None]
             bb[inst] = max(b) if b else None
-        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
-        for m in sorted({r["method"] for r in rs}, key=_method_order):
-            gap_pts: dict[int, list] = defaultdict(list)
-            time_pts: dict[int, list] = defaultdict(list)
+            fcfs[inst] = next((_f(r["value"]) for r in lst if r["method"] == "fcfs"), None)
+        use_gap = any(v for v in bb.values())
+        methods = sorted({r["method"] for r in rs}, key=_method_order)
+        series: dict[str, tuple[dict, dict]] = {}
+        for m in methods:
+            left: dict[int, list] = defaultdict(list)
+            times: dict[int, list] = defaultdict(list)
+            xs: dict[int, list] = defaultdict(list)
             for r in rs:
                 if r["method"] != m:
                     continue
                 n = int(r["n_tasks"])
-                time_pts[n].append(_f(r["time_s"]) or 0.0)
-                v, b = _f(r["value"]), bb[r["instance"]]
-                if v is not None and b:
-                    gap_pts[n].append(100 * (v - b) / b)
-            if gap_pts:
-                xs = sorted(gap_pts)
-                ax1.plot(xs, [np.mean(gap_pts[x]) for x in xs], marker="o", label=m)
-            xs = sorted(time_pts)
-            ax2.plot(xs, [max(np.mean(time_pts[x]), 1e-4) for x in xs], marker="o", label=m)
-        ax1.set_xlabel("tasks")
-        ax1.set_ylabel("mean gap to best bound (%)")
-        ax2.set_xlabel("tasks")
-        ax2.set_ylabel("mean time per instance (s)")
-        ax2.set_yscale("log")
-        if ax1.get_lines():
-            ax1.legend(fontsize=7)
-        ax1.set_title(f"{obj}: gap against size", fontsize=9)
-        ax2.set_title(f"{obj}: time against size", fontsize=9)
-        fig.tight_layout()
-        name = f"chart-{obj}.png"
-        fig.savefig(out / name, dpi=100)
-        plt.close(fig)
-        made.append((name, f"{obj}: gap and time against size"))
+                g = group[n]
+                xs[g].append(n)
+                times[g].append(_f(r["time_s"]) or 0.0)
+                v = _f(r["value"])
+                ref = bb[r["instance"]] if use_gap else fcfs[r["instance"]]
+                if v is not None and ref:
+                    left[g].append(100 * (v - ref) / ref)
+            series[m] = ({g: (float(np.mean(xs[g])), float(np.mean(ys))) for g, ys in left.items()},
+                         {g: (float(np.mean(xs[g])), max(float(np.mean(ys)), 1e-4))
+                          for g, ys in times.items()})
+        left_methods = {m for m, (sl, _) in series.items() if sl and (use_gap or m != "fcfs")}
+        has_left = bool(left_methods)
+        with plt.rc_context(FONT):
+            n_panels = 2 if has_left else 1
+            fig, axes = plt.subplots(1, n_panels, figsize=(5.2 * n_panels + 1.6, 3.9),
+                                     squeeze=False)
+            axes = list(axes[0])
+            ax_t = axes[-1]
+            for m in methods:
+                sl, st = series[m]
+                style = method_style(m)
+                if m in left_methods:
+                    pts = sorted(sl.values())
+                    axes[0].plot([x for x, _ in pts], [y for _, y in pts], **style)
+                pts = sorted(st.values())
+                ax_t.plot([x for x, _ in pts], [y for _, y in pts], **style)
+            if has_left:
+                ax = axes[0]
+                if use_gap:
+                    ax.set_ylabel("mean gap to best bound (%)")
+                    ax.set_title(f"{obj}: gap to the best bound against size")
+                else:
+                    ax.axhline(0.0, color=method_style("fcfs")["color"], linewidth=1.0,
+                               linestyle="--")
+                    ax.set_ylabel("mean change against FCFS (%)")
+                    ax.set_title(f"{obj}: change against FCFS (dashed: FCFS) against size")
+            ax_t.set_ylabel("mean time per instance (s)")
+            ax_t.set_yscale("log")
+            ax_t.set_title(f"{obj}: solve time against size")
+            for ax in axes:
+                ax.set_xlabel("tasks per instance (mean of the size group)")
+                integer_axis(ax.xaxis)
+                ax.grid(alpha=0.3)
+            handles, labels = ax_t.get_legend_handles_labels()
+            fig.legend(handles, labels, loc="center right", title="method", frameon=False)
+            fig.tight_layout(rect=(0, 0, 1 - 1.4 / (5.2 * n_panels + 1.6), 1))
+            name = f"chart-{obj}.png"
+            fig.savefig(out / name, dpi=110)
+            plt.close(fig)
+        what = "gap to the best bound" if use_gap else "change against FCFS" if has_left else ""
+        made.append((name, f"{obj}: {what + ' and ' if what else ''}time against size"))
     return made
 
 
