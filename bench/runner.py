@@ -21,6 +21,7 @@ import traceback
 from collections.abc import Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
+from itertools import chain
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,9 @@ from matap.errors import MatapInputError
 from matap.instance import Instance
 
 COLUMNS = ["instance", "method", "objective", "value", "bound", "status", "time_s",
-           "n_tasks", "n_agents", "time_limit", "seed", "error"]
+           "n_tasks", "n_agents", "time_limit", "seed", "error", "options", "mode", "end"]
+"""``options``: the method options (JSON); ``mode``: ``iterations`` or ``time`` (the budget the
+method ran on); ``end``: ``ok``, the commit marker of a complete row (:mod:`matap.bench.store`)."""
 
 
 @dataclass(frozen=True)
@@ -63,22 +66,36 @@ def run_job(job: Job, inst: Instance) -> tuple[dict[str, Any], dict | None]:
     """
     from matap import methods as registry
 
-    row: dict[str, Any] = {
-        "instance": job.instance, "method": job.method, "objective": job.objective,
-        "value": "", "bound": "", "status": "unknown", "time_s": "",
-        "n_tasks": inst.n_tasks, "n_agents": inst.n_agents,
-        "time_limit": "" if job.time_limit is None else job.time_limit, "seed": job.seed,
-        "error": "",
-    }
     t0 = time.perf_counter()
     try:
         res = registry.solve(job.method, inst, job.objective, time_limit=job.time_limit,
                              seed=job.seed, **dict(job.options))
     except Exception as e:  # recorded, not raised: one failing method must not stop a sweep
-        row["time_s"] = round(time.perf_counter() - t0, 6)
-        last = traceback.format_exception_only(type(e), e)[-1].strip()
-        row["error"] = last.replace("\n", " ")[:300]
-        return row, None
+        return error_row(job, inst, e, time.perf_counter() - t0), None
+    return result_row(job, inst, res)
+
+
+def _base_row(job: Job, inst: Instance) -> dict[str, Any]:
+    return {
+        "instance": job.instance, "method": job.method, "objective": job.objective,
+        "value": "", "bound": "", "status": "unknown", "time_s": "",
+        "n_tasks": inst.n_tasks, "n_agents": inst.n_agents,
+        **settings_of(job), "mode": mode_of(job), "error": "",
+    }
+
+
+def error_row(job: Job, inst: Instance, e: BaseException, elapsed: float) -> dict[str, Any]:
+    """The row of a job whose method raised ``e`` after ``elapsed`` seconds."""
+    row = _base_row(job, inst)
+    row["time_s"] = round(elapsed, 6)
+    last = traceback.format_exception_only(type(e), e)[-1].strip()
+    row["error"] = last.replace("\n", " ")[:300]
+    return row
+
+
+def result_row(job: Job, inst: Instance, res) -> tuple[dict[str, Any], dict | None]:
+    """The row and plan document of a job from its (re-scored) :class:`matap.result.Result`."""
+    row = _base_row(job, inst)
     row.update(
         value="" if res.value is None else res.value,
         bound="" if res.bound is None else res.bound,
@@ -89,18 +106,79 @@ def run_job(job: Job, inst: Instance) -> tuple[dict[str, Any], dict | None]:
     return row, plan_doc
 
 
+def _valid_row(row: dict[str, str]) -> bool:
+    """A stored row is complete: a known status and a time (or an error)."""
+    if row.get("status") not in ("optimal", "feasible", "infeasible", "unknown", "error"):
+        return False
+    try:
+        float(row.get("time_s") or "nan")
+    except ValueError:
+        return False
+    return row.get("time_s") not in (None, "") or bool(row.get("error"))
+
+
 def read_results(path: Path) -> list[dict[str, str]]:
-    """Rows of an existing ``results.csv`` (a truncated last line is dropped)."""
-    if not path.exists():
+    """The complete rows of an existing ``results.csv`` (torn or damaged rows left out)."""
+    if not Path(path).exists():
         return []
-    with path.open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    return [r for r in rows if r.get("time_s") not in (None, "") or r.get("error")]
+    with Path(path).open(newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, None) or []
+        rows = []
+        for fields in reader:
+            if len(fields) != len(header):
+                continue
+            r = dict(zip(header, fields, strict=True))
+            if ("end" not in r or r["end"] == "ok") and _valid_row(r):
+                rows.append(r)
+    return rows
+
+
+def settings_of(job: Job) -> dict[str, str]:
+    """The settings a row stores (and a rerun must match): time limit, seed, method options."""
+    return {"time_limit": "" if job.time_limit is None else _num(job.time_limit),
+            "seed": str(job.seed), "options": _options_text(job.options)}
+
+
+def mode_of(job: Job) -> str:
+    """``iterations`` when the method runs on an iteration budget (reproducible), else ``time``."""
+    return "iterations" if any(k == "iterations" for k, _ in job.options) else "time"
+
+
+def _options_text(options: tuple[tuple[str, Any], ...]) -> str:
+    import json
+
+    return json.dumps(dict(sorted(options)), sort_keys=True) if options else ""
+
+
+def _num(v: Any) -> str:
+    return format(float(v), ".12g")
+
+
+def _normal(name: str, v: Any) -> str:
+    """One form for a stored setting and a new one (``10`` and ``10.0`` agree)."""
+    if v in (None, ""):
+        return ""
+    if name == "time_limit":
+        try:
+            return _num(v)
+        except (TypeError, ValueError):
+            return str(v)
+    if name == "options":
+        return v if isinstance(v, str) else _options_text(tuple(v))
+    return str(v)
 
 
 @dataclass
 class Runner:
-    """Runs jobs into ``out`` (``results.csv``, ``plans/``), resuming what is done."""
+    """Runs jobs into ``out`` (``results.csv``, ``plans/``), resuming what is done.
+
+    The folder is locked while the runner is open (:mod:`matap.bench.store`: a second run into
+    the same folder fails naming the pid); rows count only when complete; a stored row whose
+    settings (time limit, seed, options) differ from the job's is refused, naming the
+    difference and the ``--redo`` that recomputes it. Call :meth:`close` (or use ``with``) to
+    release the lock.
+    """
 
     out: Path
     workers: int = 1
@@ -110,50 +188,75 @@ class Runner:
     done: dict[tuple[str, str, str], dict[str, str]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.out = Path(self.out)
-        self.out.mkdir(parents=True, exist_ok=True)
-        (self.out / "plans").mkdir(exist_ok=True)
-        self.csv_path = self.out / "results.csv"
-        rows = read_results(self.csv_path)
-        kept = [r for r in rows if r["method"] not in self.redo]
-        self.done = {(r["instance"], r["method"], r["objective"]): r for r in kept}
-        if rows or not self.csv_path.exists() or len(kept) < len(rows):
-            self._rewrite(kept)  # drops a torn last line of an interrupted run
+        from .store import ResultStore
 
-    def _rewrite(self, rows: list[dict[str, str]]) -> None:
-        tmp = self.csv_path.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
-            w.writeheader()
-            for r in rows:
-                w.writerow(r)
-        tmp.replace(self.csv_path)
+        self.out = Path(self.out)
+        self.store = ResultStore(self.out, COLUMNS, ("instance", "method", "objective"),
+                                 valid=_valid_row, drop=lambda r: r["method"] in self.redo)
+        try:
+            (self.out / "plans").mkdir(exist_ok=True)
+        except OSError as e:
+            self.store.close()
+            raise MatapInputError(f"cannot write {str(self.out / 'plans')!r}: "
+                                  f"{e.strerror or e}") from None
+        self.csv_path = self.store.path
+        self.done = self.store.rows
+
+    def close(self) -> None:
+        """Release the output folder's lock."""
+        self.store.close()
+
+    def __enter__(self) -> Runner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def _append(self, row: dict[str, Any], plan: dict | None) -> None:
-        if plan is not None:
+        if plan is not None:  # the plan first: the row is the commit point of the job
             from matap.jsonio import write_json
 
             write_json(plan, self.out / "plans" / f"{row['instance']}.{row['method']}."
                                                    f"{row['objective']}.json")
-        with self.csv_path.open("a", newline="") as f:
-            csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore").writerow(row)
-            f.flush()
-            os.fsync(f.fileno())
-        self.done[(row["instance"], row["method"], row["objective"])] = {
-            k: str(v) for k, v in row.items()
-        }
+        self.store.add(row)
+
+    def check_settings(self, jobs: Iterable[Job]) -> None:
+        """Refuse stored rows made with other settings than ``jobs`` (one line naming the
+        first difference and the ``--redo`` that would recompute them)."""
+        from .store import ResultStore
+
+        bad: dict[str, str] = {}
+        for j in jobs:
+            row = self.done.get(j.key)
+            if row is None or j.method in bad:
+                continue
+            diff = ResultStore.mismatch(row, settings_of(j), _normal)
+            if diff is not None:
+                bad[j.method] = f"{j.instance} {j.method} {j.objective}: {diff}"
+        if bad:
+            first = next(iter(bad.values()))
+            raise MatapInputError(
+                f"results.csv in {str(self.out)!r} holds rows made with other settings ({first}); "
+                f"rerun with --redo {','.join(bad)} to recompute them, or choose another --out")
 
     def run(self, jobs: Iterable[Job], instances: dict[str, Instance],
             desc: str = "bench") -> list[dict[str, str]]:
-        """Run the jobs not yet in ``results.csv``; returns the rows of all ``jobs``."""
+        """Run the jobs not yet in ``results.csv``; returns the rows of all ``jobs``.
+
+        An interrupt (``KeyboardInterrupt``) or a kill stores no row for the jobs in flight.
+        """
         jobs = list(jobs)
         missing = sorted({j.instance for j in jobs} - set(instances))
         if missing:
             raise MatapInputError(f"instances: no instance named {missing[0]!r}")
+        self.check_settings(jobs)
         todo = [j for j in jobs if j.key not in self.done]
         bar = _bar(len(jobs), len(jobs) - len(todo), desc, self.progress)
+        from .batched import run_batched, split_batched
+
+        groups, todo = split_batched(todo)  # jobs of methods with a batch solve go together
         try:
-            for row, plan in self._execute(todo, instances):
+            for row, plan in chain(run_batched(groups, instances), self._execute(todo, instances)):
                 self._append(row, plan)
                 bar.update(1)
                 bar.set_postfix_str(f"{row['method']} {row['instance']}", refresh=False)
@@ -173,10 +276,78 @@ class Runner:
             yield from pool_map(run_job, [(j, instances[j.instance]) for j in todo], self.workers)
 
 
+def _worker_init(parent: int) -> None:
+    """In each pool worker: die with the parent, and leave Ctrl-C to the parent."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    die_with_parent(parent)
+
+
+def die_with_parent(parent: int) -> None:
+    """Make this process end when process ``parent`` (its parent) ends, even by SIGKILL.
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``; elsewhere a daemon thread that watches the
+    parent pid.
+    """
+    import signal
+    import sys
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0:  # PR_SET_PDEATHSIG
+                if os.getppid() != parent:  # the parent died before prctl
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _kill_tree(pid: int) -> None:
+    """SIGKILL ``pid`` and its descendants (Linux: found through /proc; else ``pid`` only)."""
+    import signal
+
+    todo, seen = [pid], []
+    while todo:
+        p = todo.pop()
+        seen.append(p)
+        try:
+            for task in os.listdir(f"/proc/{p}/task"):
+                with open(f"/proc/{p}/task/{task}/children") as f:
+                    todo += [int(c) for c in f.read().split()]
+        except OSError:
+            pass
+    for p in reversed(seen):
+        try:
+            os.kill(p, signal.SIGKILL)
+        except OSError:
+            pass
+
+
 def pool_map(fn, arg_tuples: list[tuple], workers: int) -> Iterator:
     """``fn(*args)`` for each tuple in a process pool, results in completion order, with at most
-    2 jobs per worker queued (so an interrupt loses little)."""
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    2 jobs per worker queued (so an interrupt loses little).
+
+    The workers ignore Ctrl-C and die with this process (even by SIGKILL); when the caller stops
+    early (an interrupt, an error, or closing the generator), the workers and the processes they
+    started are killed at once and the jobs in flight are lost (no result for them).
+    """
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
+                               initargs=(os.getpid(),))
+    finished_ok = False
+    try:
         it = iter(arg_tuples)
         pending = set()
         for args in it:
@@ -190,6 +361,15 @@ def pool_map(fn, arg_tuples: list[tuple], workers: int) -> Iterator:
                 nxt = next(it, None)
                 if nxt is not None:
                     pending.add(pool.submit(fn, *nxt))
+        finished_ok = True
+    finally:
+        if finished_ok:
+            pool.shutdown(wait=True)
+        else:
+            procs = list(getattr(pool, "_processes", {}) or {})  # private, but the only handle
+            for pid in procs:
+                _kill_tree(pid)
+            pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _dask_execute(scheduler: Any, todo: list[Job], instances: dict[str, Instance]):
@@ -199,10 +379,14 @@ def _dask_execute(scheduler: Any, todo: list[Job], instances: dict[str, Instance
         raise MatapInputError(
             "--scheduler: Dask distributed is not installed (pip install 'dask[distributed]')"
         ) from None
+    if isinstance(scheduler, str) and not scheduler.startswith(("tcp://", "tls://", "inproc://",
+                                                                "ws://", "wss://", "ucx://")):
+        raise MatapInputError(f"--scheduler: expected an address like tcp://host:8786, "
+                              f"got {scheduler!r}")
     own = not isinstance(scheduler, Client)
     try:
-        client = Client(scheduler) if own else scheduler
-    except OSError as e:
+        client = Client(scheduler, timeout="10s") if own else scheduler
+    except (OSError, ValueError, TypeError) as e:
         raise MatapInputError(f"--scheduler: cannot reach {scheduler!r} ({e})") from None
     try:
         scattered = {name: client.scatter(instances[name], broadcast=False)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import shlex
 import sys
 
 from . import __version__
@@ -60,25 +61,94 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.version:
-        print(_versions() if args.verbose else f"matap {__version__}")
-        return 0
-    if not getattr(args, "_run", None):
-        parser.print_help()
-        return 2
+    """Run one command; returns its exit status.
+
+    Bad input (:class:`~matap.errors.MatapInputError`): one line on stderr, status 2. Ctrl-C or
+    SIGTERM: one line (``interrupted``), status 130 (143 for SIGTERM); no result of an
+    interrupted job is stored. Any other error: one line on stderr, status 1 (set
+    ``MATAP_DEBUG=1`` for the traceback).
+    """
+    import os
+    import signal
+
+    command = "matap"
+    prev = _terminate_as_interrupt(signal)
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        # the exact command, for the reports' "Produced by" (bench/header.py)
+        args.command_line = shlex.join(["matap", *(sys.argv[1:] if argv is None else argv)])
+        command = f"matap {args.command}" if getattr(args, "command", None) else "matap"
+        if args.version:
+            print(_versions() if args.verbose else f"matap {__version__}")
+            return 0
+        if not getattr(args, "_run", None):
+            parser.print_usage(sys.stderr)
+            sys.stderr.write("matap: error: a command is required (matap --help lists them)\n")
+            return 2
         return int(args._run(args) or 0)
     except MatapInputError as e:
         msg = str(e).replace("\n", " ")
-        sys.stderr.write(f"matap {args.command}: error: {msg}\n")
+        sys.stderr.write(f"{command}: error: {msg}\n")
         return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("interrupted\n")
-        return 130
+    except KeyboardInterrupt as e:
+        return _interrupted(command, e)
     except BrokenPipeError:
+        try:  # stdout closed early (matap ... | head): quiet, as other tools
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+        except OSError:
+            pass
         return 0
+    except SystemExit:
+        raise
+    except Exception as e:  # a bug: one line, never a traceback, unless asked for
+        if os.environ.get("MATAP_DEBUG"):
+            raise
+        import traceback
+
+        last = traceback.format_exception_only(type(e), e)[-1].strip().replace("\n", " ")
+        sys.stderr.write(f"{command}: internal error: {last[:500]} (MATAP_DEBUG=1 shows the "
+                         f"traceback)\n")
+        return 1
+    finally:
+        if prev is not None:
+            signal.signal(signal.SIGTERM, prev)
+
+
+def _interrupted(command: str, e: KeyboardInterrupt) -> int:
+    """The one line and the status of an interrupt."""
+    import gc
+
+    e.__traceback__ = None
+    del e
+    # free the interrupted solver now: a CP-SAT solver left to the interpreter's shutdown aborts
+    # the process ("terminate called without an active exception")
+    gc.collect()
+    term = sys.exc_info()[0] is _Terminated
+    sys.stderr.write(f"{command}: interrupted{' (SIGTERM)' if term else ''}; nothing of the job "
+                     f"in flight was stored\n")
+    return 143 if term else 130
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as an interrupt."""
+
+
+def _terminate_as_interrupt(signal):
+    """SIGTERM raises :class:`_Terminated` from now on; returns the previous handler (None
+    when no handler could be installed: not the main thread)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def on_term(signum, frame):
+        raise _Terminated()
+
+    try:
+        return signal.signal(signal.SIGTERM, on_term)
+    except (ValueError, OSError):
+        return None
 
 
 if __name__ == "__main__":

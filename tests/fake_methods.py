@@ -10,3 +10,23 @@ from matap.heuristics.rules import solve_fcfs
 def slow_fcfs(inst, objective, *, time_limit=None, seed=0, **kw):
     time.sleep(0.4)
     return solve_fcfs(inst, objective, time_limit=time_limit, seed=seed, **kw)
+
+
+def wait_fcfs(inst, objective, *, time_limit=None, seed=0, **kw):
+    """fcfs after waiting (up to 120 s): writes ``$MATAP_TEST_MARKERS/started-PID`` first, so
+    that a test knows the job is in flight without guessing how fast the machine is."""
+    import os
+    from pathlib import Path
+
+    d = os.environ.get("MATAP_TEST_MARKERS")
+    if d:
+        Path(d, f"started-{os.getpid()}").write_text("")
+    t_end = time.monotonic() + 120
+    while time.monotonic() < t_end:
+        time.sleep(0.05)
+    return solve_fcfs(inst, objective, time_limit=time_limit, seed=seed, **kw)
+
+
+def boom(inst, objective, *, time_limit=None, seed=0, **kw):
+    """A method that always fails."""
+    raise RuntimeError("boom: this method always fails")

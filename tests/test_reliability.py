@@ -125,3 +125,224 @@ def test_ls_iteration_mode_ignores_the_clock():
     b = ls.solve(inst, "cmax", iterations=150, seed=4, time_limit=1e-9)
     assert a.meta["iterations"] == b.meta["iterations"] == 150
     assert a.plan.to_dict(inst) == b.plan.to_dict(inst) and a.value == b.value
+
+
+# ---------------------------------------------------------------- results never wrong or lost
+HERE = Path(__file__).resolve().parent
+
+_DRIVER = """
+import sys
+sys.path.insert(0, {tests!r})
+from matap import methods
+methods.METHODS.update(wait="fake_methods:wait_fcfs", boom="fake_methods:boom")
+if {cpsat_marker!r}:
+    from pathlib import Path
+    from ortools.sat.python import cp_model
+    real = cp_model.CpSolver.Solve
+    def marked(self, *a, **k):
+        Path({cpsat_marker!r}).write_text("")
+        return real(self, *a, **k)
+    cp_model.CpSolver.Solve = marked
+from matap.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def driver(args: list[str], cwd: Path, *, cpsat_marker: str = "", markers: Path | None = None,
+           **kw) -> subprocess.Popen:
+    """The real ``matap`` CLI in a subprocess (own process group), with the test methods ``wait``
+    (signals when in flight) and ``boom`` (always fails) registered."""
+    code = _DRIVER.format(tests=str(HERE), cpsat_marker=cpsat_marker)
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    if markers is not None:
+        env["MATAP_TEST_MARKERS"] = str(markers)
+    return subprocess.Popen([sys.executable, "-c", code, *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, **kw)
+
+
+def wait_for(pred, what: str, timeout: float = TIMEOUT) -> None:
+    import time
+
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if pred():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _csv_rows(path: Path) -> list[dict]:
+    import csv
+
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture
+def insts(tmp_path: Path) -> Path:
+    from matap import datacenter as dc
+
+    d = tmp_path / "inst"
+    d.mkdir()
+    for seed in range(2):
+        dc.generate(3, agents={"DR": 2, "HW": 2, "WR": 1, "WS": 1}, seed=seed,
+                    name=f"s{seed}").save(d / f"s{seed}.json")
+    return d
+
+
+def _big_instance(path: Path) -> Path:
+    from matap import datacenter as dc
+
+    dc.generate(12, seed=3, name="big").save(path)
+    return path
+
+
+def test_ctrl_c_during_cpsat_solve_exits_130_and_returns_no_result(tmp_path: Path):
+    import signal
+
+    _big_instance(tmp_path / "big.json")
+    marker = tmp_path / "solving"
+    p = driver(["solve", "big.json", "--method", "cpsat", "--objective", "csum", "--time-limit",
+                "300", "--out", "plan.json", "--json"], tmp_path, cpsat_marker=str(marker))
+    wait_for(marker.exists, "the CP-SAT solve to start")
+    os.killpg(p.pid, signal.SIGINT)
+    out, err = p.communicate(timeout=TIMEOUT)
+    assert p.returncode == 130, (p.returncode, err)
+    assert len(err.strip().splitlines()) == 1 and "interrupted" in err
+    assert out == "" and not (tmp_path / "plan.json").exists()
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_during_bench_stores_no_row_for_the_interrupted_job(tmp_path: Path, workers: str):
+    import signal
+
+    d = tmp_path / "inst"
+    d.mkdir()
+    _big_instance(d / "big.json")
+    marker = tmp_path / "solving"
+    p = driver(["bench", "--instances", "inst", "--methods", "fcfs,cpsat", "--objective", "csum",
+                "--time-limit", "300", "--out", "b", "--no-progress", "--workers", workers],
+               tmp_path, cpsat_marker=str(marker))
+    wait_for(marker.exists, "the CP-SAT solve to start")
+    os.killpg(p.pid, signal.SIGINT)
+    out, err = p.communicate(timeout=TIMEOUT)
+    assert p.returncode == 130, (p.returncode, err)
+    assert len(err.strip().splitlines()) == 1 and "interrupted" in err
+    rows = _csv_rows(tmp_path / "b" / "results.csv")
+    assert [r["method"] for r in rows] == ["fcfs"]
+    assert not (tmp_path / "b" / "plans" / "big.cpsat.csum.json").exists()
+
+
+def test_torn_row_is_dropped_and_recomputed(insts: Path, tmp_path: Path):
+    from matap.cli import main
+
+    args = ["bench", "--instances", str(insts), "--methods", "fcfs,spt", "--objective", "csum",
+            "--out", str(tmp_path / "b"), "--no-progress", "--no-gantt"]
+    assert main(args) == 0
+    p = tmp_path / "b" / "results.csv"
+    lines = p.read_text().splitlines()
+    header = lines[0].split(",")
+    cut = ",".join(lines[-1].split(",")[: header.index("time_s") + 1])  # torn after time_s
+    p.write_text("\n".join(lines[:-1] + [cut]) + "\n")
+    assert main(args) == 0  # the report step must not crash either
+    rows = _csv_rows(p)
+    assert len(rows) == 4 and all(r["end"] == "ok" and r["n_tasks"] for r in rows)
+    assert sorted(rows, key=str) == sorted(_csv_rows(p), key=str)
+
+
+def test_a_second_run_into_the_same_folder_names_the_holder(insts: Path, tmp_path: Path):
+    import signal
+
+    markers = tmp_path / "m"
+    markers.mkdir()
+    a = driver(["bench", "--instances", str(insts), "--methods", "wait", "--objective", "cmax",
+                "--out", "b", "--no-progress"], tmp_path, markers=markers)
+    try:
+        wait_for(lambda: any(markers.iterdir()), "the first run's job to start")
+        r = matap("bench", "--instances", str(insts), "--methods", "fcfs", "--out", "b",
+                  "--no-progress", cwd=tmp_path)
+        assert_one_line_error(r, str(a.pid))
+        assert _csv_rows(tmp_path / "b" / "results.csv") == []
+    finally:
+        os.killpg(a.pid, signal.SIGINT)
+        a.communicate(timeout=TIMEOUT)
+    assert a.returncode == 130
+
+
+def test_a_lock_left_by_a_dead_process_is_taken_over(insts: Path, tmp_path: Path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / ".lock").write_text(f"{dead} somehost\n")
+    r = matap("bench", "--instances", str(insts), "--methods", "fcfs", "--objective", "cmax",
+              "--out", "b", "--no-progress", "--no-gantt", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert len(_csv_rows(tmp_path / "b" / "results.csv")) == 2
+
+
+def test_rerun_with_other_settings_is_refused_naming_the_difference(insts: Path, tmp_path: Path):
+    base = ["bench", "--instances", str(insts), "--methods", "fcfs,ls", "--objective", "cmax",
+            "--out", "b", "--no-progress", "--no-gantt"]
+    r = matap(*base, "--iterations", "30", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    before = (tmp_path / "b" / "results.csv").read_text()
+    for extra, name in ((["--iterations", "40"], "options"), (["--iterations", "30", "--seed", "5"],
+                                                              "seed"),
+                        (["--iterations", "30", "--time-limit", "7"], "time_limit")):
+        r = matap(*base, *extra, cwd=tmp_path)
+        assert_one_line_error(r, name, "--redo")
+        assert (tmp_path / "b" / "results.csv").read_text() == before
+    r = matap(*base, "--iterations", "40", "--redo", "ls", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = _csv_rows(tmp_path / "b" / "results.csv")
+    assert {r["mode"] for r in rows if r["method"] == "ls"} == {"iterations"}
+    assert all(json.loads(r["options"]) == {"iterations": 40} for r in rows if r["method"] == "ls")
+
+
+def test_ls_iterations_through_bench_is_reproducible(insts: Path, tmp_path: Path):
+    for out in ("b1", "b2"):
+        r = matap("bench", "--instances", str(insts), "--methods", "ls", "--iterations", "300",
+                  "--out", out, "--no-progress", "--no-gantt", "--seed", "3", cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+    for plan in sorted((tmp_path / "b1" / "plans").glob("*.json")):
+        a = json.loads(plan.read_text())
+        b = json.loads((tmp_path / "b2" / "plans" / plan.name).read_text())
+        assert a["sequences"] == b["sequences"] and a["meta"]["value"] == b["meta"]["value"]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            return "\nState:\tZ" not in f.read()
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_pool_workers_die_with_their_parent(insts: Path, tmp_path: Path):
+    import signal
+
+    markers = tmp_path / "m"
+    markers.mkdir()
+    p = driver(["bench", "--instances", str(insts), "--methods", "wait", "--objective", "cmax",
+                "--out", "b", "--no-progress", "--workers", "2"], tmp_path, markers=markers)
+    wait_for(lambda: len(list(markers.iterdir())) >= 2, "both workers to start a job")
+    pids = [int(m.name.split("-")[1]) for m in markers.iterdir()]
+    assert p.pid not in pids
+    os.kill(p.pid, signal.SIGKILL)
+    p.communicate(timeout=TIMEOUT)
+    wait_for(lambda: not any(_alive(w) for w in pids), "the workers to end")
+
+
+def test_two_files_for_one_instance_name(insts: Path, tmp_path: Path):
+    src = insts / "s0.json"
+    (insts / "s0.json.gz").write_bytes(gzip.compress(src.read_bytes()))
+    r = matap("bench", "--instances", str(insts), "--out", "b", "--no-progress", cwd=tmp_path)
+    assert_one_line_error(r, "s0.json'", "s0.json.gz")
+
+
+def test_no_command_prints_usage_on_stderr(tmp_path: Path):
+    r = matap(cwd=tmp_path)
+    assert r.returncode == 2 and r.stdout == ""
+    assert "usage:" in r.stderr and "Traceback" not in r.stderr

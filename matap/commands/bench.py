@@ -10,6 +10,7 @@ ORDER = 60
 def add_arguments(p) -> None:
     p.add_argument("preset", nargs="?", default=None,
                    help="default (no argument), table1, gaps, table2 (re-planning under uncertainty), "
+                        "bks (improve the benchmark library benchmarks/matap-lib: --instances SET|VERSION), "
                         "or a JSON config file")
     p.add_argument("--instances", help="a folder of instance files instead of a preset")
     p.add_argument("--methods", help="comma-separated methods (default: the preset's; "
@@ -20,7 +21,10 @@ def add_arguments(p) -> None:
     p.add_argument("--workers", type=int, default=None, help="local worker processes (default 1)")
     p.add_argument("--scheduler", default=None,
                    help="Dask distributed scheduler address (tcp://host:8786) instead of local")
-    p.add_argument("--seed", type=int, default=0, help="seed passed to every method")
+    p.add_argument("--seed", type=int, default=0, help="seed passed to every method (0..2**31-1)")
+    p.add_argument("--iterations", type=int, default=None,
+                   help="iteration budget for the methods that have one (ls): reproducible bit "
+                        "for bit, the time limit does not apply to them; recorded as mode")
     p.add_argument("--limit-instances", type=int, default=None,
                    help="at most N instances per preset set (stated in the report)")
     p.add_argument("--instance-cache", default="out/instances",
@@ -32,6 +36,10 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
+    if args.preset == "bks":  # the benchmark library (benchmarks/matap-lib, bench/bks.py)
+        from matap.bench.bks import run as run_bks
+
+        return run_bks(args)
     from matap.bench.suite import run as run_bench
 
     return run_bench(args)

@@ -1,0 +1,247 @@
+"""The one resumable result writer: a CSV table of rows keyed by some columns, in a locked folder.
+
+Used by the benchmark runner (:mod:`matap.bench.runner`) and open to every study that resumes
+work from its own rows. What it promises (docs/reliability.md):
+
+- **One writer per folder.** :class:`ResultStore` takes an exclusive ``flock`` on
+  ``FOLDER/.lock`` (the holder's pid is written inside) for as long as it is open; a second
+  process gets :class:`~matap.errors.MatapInputError` naming the pid that holds it. The kernel
+  releases the lock when its holder dies, so a lock file left by a dead process is simply taken
+  over.
+- **A row counts only when it is complete.** Every row ends with the commit column ``end`` =
+  ``ok`` and is appended with one ``write`` and an ``fsync``; when the table is opened, a row
+  without its marker (a torn last line of a killed run), with missing or extra fields, or that
+  the caller's ``valid`` rejects, is dropped (and the file rewritten atomically), so its job is
+  computed again.
+- **Rows remember their settings.** The caller stores its settings as columns;
+  :meth:`ResultStore.mismatch` names the first setting in which a stored row differs from the
+  settings of a new request, so that a rerun with other settings never reuses old rows.
+
+Files written before the ``end`` column existed are read as complete when every field is there
+and ``valid`` accepts the row.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import socket
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from matap.errors import MatapInputError
+
+END = "end"
+"""The commit column: ``ok`` in every complete row."""
+
+_HELD: dict[str, tuple[int, int]] = {}  # lock path -> (fd, users) for the locks this process holds
+
+
+def lock_folder(folder: Path) -> str:
+    """Take the exclusive lock of ``folder`` for this process; returns its key for
+    :func:`unlock_folder`. Re-entrant within one process.
+
+    Raises
+    ------
+    MatapInputError
+        Another live process holds the lock (its pid is named).
+    """
+    import fcntl
+
+    path = folder / ".lock"
+    key = str(path.resolve())
+    if key in _HELD:
+        fd, users = _HELD[key]
+        _HELD[key] = (fd, users + 1)
+        return key
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as e:
+        raise MatapInputError(f"cannot write {str(folder)!r}: {e.strerror or e}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        holder = os.pread(fd, 200, 0).decode("utf-8", "replace").split()
+        os.close(fd)
+        who = f"process {holder[0]}" if holder else "another process"
+        if len(holder) > 1 and holder[1] != socket.gethostname():
+            who += f" on {holder[1]}"
+        raise MatapInputError(
+            f"{str(folder)!r} is in use by {who} (one run per output folder); wait for it to "
+            f"end or choose another folder") from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
+    _HELD[key] = (fd, 1)
+    return key
+
+
+def unlock_folder(key: str) -> None:
+    """Release one use of a lock taken by :func:`lock_folder` (the lock file stays)."""
+    if key not in _HELD:
+        return
+    fd, users = _HELD[key]
+    if users > 1:
+        _HELD[key] = (fd, users - 1)
+        return
+    del _HELD[key]
+    os.close(fd)  # closing the last descriptor releases the flock
+
+
+class ResultStore:
+    """Rows of ``FOLDER/NAME`` keyed by ``key`` columns, resumable and safe against kills.
+
+    Parameters
+    ----------
+    folder
+        Created if missing; locked while the store is open (module docstring).
+    columns
+        The table's columns (the commit column ``end`` is added last).
+    key
+        Columns that identify a row; a later row with the same key replaces an earlier one.
+    valid
+        Extra check of a stored row (e.g. numbers that parse); rejected rows are dropped.
+    drop
+        Stored rows for which ``drop(row)`` is true are dropped (``--redo``).
+    """
+
+    def __init__(self, folder: str | Path, columns: Sequence[str], key: Sequence[str], *,
+                 name: str = "results.csv", valid: Callable[[dict[str, str]], bool] | None = None,
+                 drop: Callable[[dict[str, str]], bool] | None = None):
+        self.folder = Path(folder)
+        if self.folder.exists() and not self.folder.is_dir():
+            raise MatapInputError(f"cannot write {str(self.folder)!r}: it is a file, not a folder")
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise MatapInputError(f"cannot write {str(self.folder)!r}: "
+                                  f"{e.strerror or e}") from None
+        if not os.access(self.folder, os.W_OK | os.X_OK):
+            raise MatapInputError(f"cannot write {str(self.folder)!r}: the folder is not writable")
+        self.columns = [c for c in columns if c != END] + [END]
+        self.key_columns = tuple(key)
+        self.path = self.folder / name
+        self._lock = lock_folder(self.folder)
+        try:
+            self.rows: dict[tuple, dict[str, str]] = {}
+            stored = self._read(valid)
+            kept = [r for r in stored if not (drop and drop(r))]
+            for r in kept:
+                self.rows[self.key(r)] = r
+            if not self.path.exists() or len(self.rows) != self._n_lines or \
+                    self._header != self.columns or not self._clean:
+                self._rewrite(list(self.rows.values()))
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ reading
+    def key(self, row: Mapping[str, Any]) -> tuple:
+        return tuple(str(row[c]) for c in self.key_columns)
+
+    def _read(self, valid: Callable[[dict[str, str]], bool] | None) -> list[dict[str, str]]:
+        self._n_lines, self._header, self._clean = 0, None, True
+        if not self.path.exists():
+            return []
+        try:
+            text = self.path.read_text(encoding="utf-8", errors="replace")
+        except OSError as e:
+            raise MatapInputError(f"cannot read {str(self.path)!r}: {e.strerror or e}") from None
+        reader = csv.reader(io.StringIO(text))
+        header = next(reader, None)
+        if not header:
+            return []
+        self._header = header
+        marked = END in header
+        out = []
+        for fields in reader:
+            self._n_lines += 1
+            if len(fields) != len(header):
+                continue  # torn or damaged
+            row = dict(zip(header, fields, strict=True))
+            if marked and row[END] != "ok":
+                continue
+            if any(c not in row for c in self.key_columns):
+                continue
+            row[END] = "ok"
+            if valid is not None and not valid(row):
+                continue
+            out.append({c: row.get(c, "") for c in self.columns})
+        self._clean = text.endswith("\n")  # else the next append would join the last line
+        return out
+
+    def get(self, key: tuple) -> dict[str, str] | None:
+        return self.rows.get(key)
+
+    def __contains__(self, key: tuple) -> bool:
+        return key in self.rows
+
+    @staticmethod
+    def mismatch(row: Mapping[str, str], settings: Mapping[str, Any],
+                 normal: Callable[[str, Any], Any] | None = None) -> str | None:
+        """The first setting in which ``row`` differs from ``settings``, as ``name=stored (now
+        new)``; None when they agree. ``normal(name, value)`` brings both sides to one form."""
+        norm = normal or (lambda _n, v: "" if v is None else str(v))
+        for name, now in settings.items():
+            old = row.get(name, "")
+            if norm(name, old) != norm(name, now):
+                return f"{name}={old or 'none'} (now {'none' if now in (None, '') else now})"
+        return None
+
+    # ------------------------------------------------------------------ writing
+    def _line(self, row: Mapping[str, Any]) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["ok" if c == END else _cell(row.get(c, "")) for c in self.columns])
+        return buf.getvalue()
+
+    def _rewrite(self, rows: Iterable[Mapping[str, Any]]) -> None:
+        from matap.jsonio import atomic_write
+
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(self.columns)
+        text = buf.getvalue() + "".join(self._line(r) for r in rows)
+        atomic_write(self.path, text.encode("utf-8"))
+        self._header = list(self.columns)
+
+    def add(self, row: Mapping[str, Any]) -> dict[str, str]:
+        """Append ``row`` (one write, then fsync: all of it or nothing after a kill)."""
+        line = self._line(row).encode("utf-8")
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        try:
+            os.write(fd, line)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        stored = {c: ("ok" if c == END else _cell(row.get(c, ""))) for c in self.columns}
+        self.rows[self.key(stored)] = stored
+        return stored
+
+    def close(self) -> None:
+        """Release the folder's lock (the rows stay)."""
+        if getattr(self, "_lock", None):
+            unlock_folder(self._lock)
+            self._lock = None
+
+    def __enter__(self) -> ResultStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        self.close()
+
+
+def _cell(v: Any) -> str:
+    """A CSV cell: floats without binary noise (12 significant digits), None as empty."""
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return format(v, ".12g")
+    if hasattr(v, "item") and not isinstance(v, (str, bytes)):  # numpy scalar
+        v = v.item()
+        if isinstance(v, float):
+            return format(v, ".12g")
+    return str(v)

@@ -1,0 +1,41 @@
+"""Ctrl-C during a solver call that would otherwise swallow it (docs/reliability.md).
+
+OR-Tools' CP-SAT catches SIGINT itself by default: it stops the search and returns the cut-short
+result as if the time limit had ended it, so the caller cannot tell an interrupted solve from a
+finished one. :func:`cpsat_solve` turns that off and runs the solve in a helper thread while the
+main thread waits, so that Ctrl-C reaches Python as ``KeyboardInterrupt``: the search is stopped
+(``StopSearch``) and the interrupt is raised again, never returned as a result.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+
+def cpsat_solve(solver: Any, model: Any) -> Any:
+    """``solver.Solve(model)``, except that Ctrl-C raises ``KeyboardInterrupt`` (after stopping
+    the search) instead of returning the interrupted search's status."""
+    solver.parameters.catch_sigint_signal = False
+    if threading.current_thread() is not threading.main_thread():
+        return solver.Solve(model)  # signals reach the main thread only
+    box: dict[str, Any] = {}
+
+    def work() -> None:
+        try:
+            box["status"] = solver.Solve(model)
+        except BaseException as e:  # re-raised in the caller's thread
+            box["error"] = e
+
+    t = threading.Thread(target=work, name="cpsat-solve", daemon=True)
+    t.start()
+    try:
+        while t.is_alive():
+            t.join(0.2)
+    except KeyboardInterrupt:
+        solver.StopSearch()
+        t.join()
+        raise
+    if "error" in box:
+        raise box["error"]
+    return box["status"]
