@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from matap.bench.header import command_line, cores, cpu_model
+
 ROOT = Path(__file__).resolve().parent.parent
 REPORT = ROOT / "reports" / "policy.md"
 EVAL_SEED0 = 5_000_000
@@ -132,7 +134,10 @@ def main(argv: list[str] | None = None) -> int:
 
     results: dict = {"main": {}, "gen": {}, "time": {}, "host": platform.machine(),
                      "threads": args.threads, "n": args.n, "n_gen": args.n_gen,
-                     "load_start": os.getloadavg()[0]}
+                     "load_start": os.getloadavg()[0],
+                     "command": command_line(None if argv is None else
+                                             ["python", "bench/eval_policy.py", *argv]),
+                     "machine": f"{cores()} cores ({cpu_model()})"}
     main_set = _instances(args.n, 40, DEFAULT)
     for obj in objectives:
         # warm-up (model load), not timed
@@ -233,12 +238,14 @@ def _reading(res: dict, objectives: list[str]) -> list[str]:
 
 def write_report(res: dict, path: Path, objectives: list[str]) -> None:
     L = ["# Learned policy vs dispatching rules", "",
-         "Produced by `python bench/eval_policy.py` (see its docstring for the protocol). Mean "
+         f"Produced by `{res.get('command', 'python bench/eval_policy.py')}` (see its docstring "
+         "for the protocol). Mean "
          "change of the objective against FCFS over fresh instances (seeds 5,000,000+, never "
          "used in training); negative is better. `greedy` (earliest completion) and `ls` "
          "(local search, the training teacher) are stronger constructive/improvement baselines "
          "than the paper's rules and are listed for honesty. Times: total wall time of each "
-         f"method on the set, {res['threads']} torch thread(s), {res['host']}, a 2-core CPU shared "
+         f"method on the set, {res['threads']} torch thread(s), "
+         f"{res.get('machine', res['host'] + ', a 2-core CPU')}, shared "
          f"with other jobs (1-minute load average {res['load_start']:.1f} at the start, "
          f"{res.get('load_end', float('nan')):.1f} at the end).", ""]
     L += [f"## Training distribution: 40 tickets, 8/8/3/2 agents, {res['n']} instances", ""]

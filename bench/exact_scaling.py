@@ -29,6 +29,8 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
+from matap.bench.header import command_line, machine_line
+
 FIELDS = ["tickets", "seed", "n_tasks", "method", "objective", "status", "value", "bound",
           "gap_pct", "time_s", "time_limit", "workers"]
 AGENTS = {"DR": 2, "HW": 2, "WR": 1, "WS": 1}
@@ -111,6 +113,8 @@ def write_report(rows: list[dict[str, str]], out: Path, *, command: str, note: s
         "# Exact methods on data-center instances: time to prove optimality",
         "",
         f"Produced by: `{command}`",
+        "",
+        machine_line(),
         "",
         *([note, ""] if note else []),
         f"Instances: `matap.datacenter.generate(N, agents={AGENTS}, seed=S)` for N = "
@@ -244,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
         k = args.index("--note")
         del args[k:k + 2]
     args = [x for x in args if not x.startswith("--note=")]
-    command = ("python -m matap.bench.exact_scaling " + " ".join(args)).rstrip()
+    command = command_line(["python", "-m", "matap.bench.exact_scaling", *args])
     stopped: dict[tuple[str, str], int] = {}
     fails: dict[tuple[str, str], int] = {}
 

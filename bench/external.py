@@ -30,6 +30,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from matap.bench.header import command_line, machine_line
+
 # TSPLIB optimal tour lengths (TSPLIB 95 "solutions" page, Reinelt).
 TSP_OPT = {
     "burma14": 3323, "ulysses16": 6859, "gr17": 2085, "gr21": 2707, "ulysses22": 7013,
@@ -138,6 +140,8 @@ def write_report(rows: list[dict[str, str]], planned: list[dict[str, Any]], out:
         "",
         f"Produced by: `{command}`",
         "",
+        machine_line(),
+        "",
         "Instances from `shared/benchmarks/external/` imported with `matap import` (MAPPING.md):"
         " TSPLIB with the closing task RET (`--return`): `cmax` = tour length (TSP/ATSP), "
         "`csum` = minimum latency with the return (traveling repairman); Vallada-Ruiz: `cmax` = "
@@ -243,8 +247,8 @@ def main(argv: list[str] | None = None) -> int:
         with csv_path.open(newline="") as f:
             rows = list(csv.DictReader(f))
     done = {_key(r) for r in rows}
-    command = "python -m matap.bench.external" + (
-        " " + " ".join(argv if argv is not None else sys.argv[1:])).rstrip()
+    command = command_line(["python", "-m", "matap.bench.external",
+                            *(argv if argv is not None else sys.argv[1:])])
     new = not csv_path.exists()
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     with csv_path.open("a", newline="") as f:

@@ -23,8 +23,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import shlex
-import sys
 import time
 import zlib
 from collections import defaultdict
@@ -225,8 +223,9 @@ def run(args: Any) -> int:
     methods = _methods(args)
     out = Path(args.out or "reports/table2")
     out.mkdir(parents=True, exist_ok=True)
-    command = "matap bench " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \
-        if len(sys.argv) > 1 and sys.argv[1] == "bench" else "matap bench table2"
+    from .header import command_line
+
+    command = getattr(args, "command_line", None) or command_line()  # exactly what ran
 
     # instances: {set label: {instance name: path}}
     from .runner import instance_key
@@ -369,7 +368,9 @@ def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[st
     labels = [threshold_label(t) for t in THRESHOLDS]
     heads = ["once" if t == "once" else f"{t} min" for t in labels]
     n_inst = {label: len(files) for label, files in sets.items()}
-    lines = ["# matap bench: table2", "", f"Command: `{command}`", ""]
+    from .header import report_header
+
+    lines = report_header("matap bench: table2", command)
     counts = ", ".join(f"{k}: {v}" for k, v in n_inst.items())
     lines += [
         "The paper's Table 2 (section 5.4): mean regret of executing a plan under uncertainty, "

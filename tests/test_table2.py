@@ -45,7 +45,9 @@ def _bench(*args: str) -> int:
         return main(argv)
     from matap.cli import build_parser
 
-    return table2.run(build_parser().parse_args(argv))
+    ns = build_parser().parse_args(argv)
+    ns.command_line = "matap " + " ".join(argv)  # as matap.cli.main records it
+    return table2.run(ns)
 
 
 def test_folder_run_rows_report_and_resume(folder, tmp_path, monkeypatch):
@@ -76,7 +78,8 @@ def test_folder_run_rows_report_and_resume(folder, tmp_path, monkeypatch):
     assert float(r["realized"]) == pytest.approx(sim.realized, abs=1e-5)
     assert int(r["replans"]) == sim.n_replans
     text = (out / "report.md").read_text().splitlines()
-    assert text[0] == "# matap bench: table2" and text[2].startswith("Command: `matap bench")
+    assert text[0] == "# matap bench: table2" and text[2] == "Produced by:"
+    assert text[5].startswith("matap bench table2") and text[8].startswith("Machine: ")
     assert any("Which rule is best" in x for x in text)
     assert (out / "regret.png").stat().st_size > 0 and (out / "rules.csv").exists()
 
