@@ -120,6 +120,25 @@ class Schedule:
     agents: tuple[tuple[int, ...], ...] = ()
     cmax: float = float("nan")
     csum: float = float("nan")
+    instance: Instance | None = field(default=None, repr=False)
+    plan: Plan | None = field(default=None, repr=False)
+
+    def to_frame(self):
+        """The schedule as a ``pandas.DataFrame``, one row per (agent, task): the columns of
+        :data:`matap.timetable.COLUMNS` (``agent``, ``task``, ``ticket``, ``kind``,
+        ``location``, ``start``, ``end``; ids as in the instance, times in its unit), grouped
+        by agent in instance order, each agent's tasks in the order it does them.
+
+        Raises ``ValueError`` for an infeasible plan (it has no schedule).
+        """
+        import pandas as pd
+
+        from .timetable import COLUMNS, rows
+
+        if not self.feasible or self.instance is None or self.plan is None:
+            raise ValueError(f"no schedule to tabulate: {self.reason or 'not from evaluate()'}")
+        return pd.DataFrame(rows(self.instance, self.plan.sequences, self.start, self.end),
+                            columns=list(COLUMNS))
 
     def objective(self, name: str) -> float:
         if name not in ("cmax", "csum"):
@@ -253,7 +272,7 @@ def evaluate(inst: Instance, plan: Plan | Mapping[int, Sequence[int]]) -> Schedu
     cmax = max(float(end_arr.max()) if T else 0.0, float(inst.ready.max()) if A else 0.0)
     csum = float(end_arr.sum() + inst.ready.sum())
     agents = tuple(tuple(who[v][s] for s in inst.task_skills[v]) for v in range(T))
-    return Schedule(True, "", np.asarray(start), end_arr, agents, cmax, csum)
+    return Schedule(True, "", np.asarray(start), end_arr, agents, cmax, csum, inst, plan)
 
 
 def _describe_cycle(inst: Instance, prev_of, waiting, stuck: list[int]) -> str:
