@@ -400,15 +400,24 @@ def _solve(inst: Instance, objective: str, solver: str, *, time_limit: float | N
     bound: float | None = None
     extra: dict[str, Any] = dict(m.info)
     if solver == "cbc":
-        with tempfile.TemporaryDirectory() as tmp:
-            log_path = os.path.join(tmp, "cbc.log")
-            opts = [f"randomSeed {seed + 1}", "randomCbcSeed", str(seed + 1)]
-            sol = cbc_solver(msg=False, timeLimit=remaining, logPath=log_path,
-                                    warmStart=m.ub_plan is not None, threads=threads,
-                                    gapRel=0.0, gapAbs=1e-7, options=opts[:1])
-            m.prob.solve(sol)
-            with open(log_path) as f:
-                log = f.read()
+        # the bundled CBC can segfault given a warm start (-mips) with a short -sec: no warm
+        # start under WARM_START_MIN_TIME, and a crashed run is retried once without it
+        warm = m.ub_plan is not None and (remaining is None or remaining >= WARM_START_MIN_TIME)
+        log, crash = None, None
+        for attempt in range(2):
+            left = remaining
+            if time_limit is not None:
+                left = max(MIN_SOLVER_TIME, time_limit - (time.perf_counter() - t0))
+            try:
+                log = _run_cbc(m, left, seed, threads, warm)
+                break
+            except pulp.PulpSolverError as e:
+                crash = e
+                warm = False
+                extra["cbc_crashes"] = attempt + 1
+        if log is None:
+            raise RuntimeError(f"CBC failed twice on this model ({str(crash).splitlines()[0]})")
+        extra["warm_start"] = warm
         bound, solver_obj, result_line = _cbc_bound(log)
         extra["cbc_result"] = result_line
     else:
@@ -470,6 +479,29 @@ def _solve(inst: Instance, objective: str, solver: str, *, time_limit: float | N
     extra["pulp_status"] = pulp.LpStatus.get(status_code, str(status_code))
     extra["sol_status"] = int(sol_status)
     return Result(method, objective, plan, value, bound, status, elapsed, extra)
+
+
+WARM_START_MIN_TIME = 5.0
+"""Seconds of solver time below which CBC gets no warm start (see :func:`_solve`)."""
+
+
+def _run_cbc(m: MipModel, time_limit: float | None, seed: int, threads: int | None,
+             warm: bool) -> str:
+    """One CBC run of ``m`` (the solution is read into ``m.prob``); returns CBC's log.
+
+    Raises ``pulp.PulpSolverError`` when CBC dies (a crash, no solution file).
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        log_path = os.path.join(tmp, "cbc.log")
+        opts = [f"randomSeed {seed + 1}", "randomCbcSeed", str(seed + 1)]
+        sol = cbc_solver(msg=False, timeLimit=time_limit, logPath=log_path, warmStart=warm,
+                         threads=threads, gapRel=0.0, gapAbs=1e-7, options=opts[:1])
+        m.prob.solve(sol)
+        try:
+            with open(log_path) as f:
+                return f.read()
+        except OSError:
+            return ""
 
 
 def solve_cbc(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,

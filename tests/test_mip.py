@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pulp
 import pytest
 from helpers import base_doc
 from hypothesis import given, settings
@@ -114,14 +115,87 @@ def test_model_itself_proves_infeasibility(solver: str) -> None:
 
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_time_limited_run_reports_feasible_and_a_valid_bound(solver: str) -> None:
+    """Whatever the machine's speed (1 s may find everything or nothing): the status, value and
+    bound agree with each other and with an independent feasible plan (greedy's value bounds
+    the optimum from above, so no valid lower bound exceeds it)."""
+    from matap.heuristics.greedy import solve as greedy
+
     inst = random_instance(5, n_tasks=16, n_skills=3, agents_per_skill=2)
     r = SOLVERS[solver](inst, "csum", time_limit=1.0)
-    assert r.status in ("feasible", "optimal")
-    assert r.plan is not None and evaluate(inst, r.plan).feasible
-    assert r.bound is not None and r.bound <= r.value + 1e-6
-    if r.status == "feasible":
+    g = greedy(inst, "csum").value
+    assert r.status in ("feasible", "optimal", "unknown")
+    if r.plan is None:
+        assert r.status == "unknown" and r.value is None
+    else:
+        sch = evaluate(inst, r.plan)
+        assert sch.feasible and sch.objective("csum") == pytest.approx(r.value)
+    if r.bound is not None:
+        assert r.bound <= g + 1e-6
+        if r.value is not None:
+            assert r.bound <= r.value + 1e-6
+    if r.status == "optimal":
+        assert r.bound is not None and r.bound == pytest.approx(r.value)
+    elif r.status == "feasible" and r.bound is not None:
         assert r.bound < r.value - 1e-6  # PuLP's "Optimal" for an incumbent is not trusted
-    assert r.time_s < 20
+
+
+def test_cbc_crash_is_retried_once_without_warm_start(monkeypatch) -> None:
+    inst = random_instance(2, n_tasks=5, n_skills=2, agents_per_skill=2)
+    real, calls = mip._run_cbc, []
+
+    def crash_once(m, time_limit, seed, threads, warm):
+        calls.append(warm)
+        if len(calls) == 1:
+            raise pulp.PulpSolverError("Pulp: Error while executing cbc (signal 11)")
+        return real(m, time_limit, seed, threads, warm)
+
+    monkeypatch.setattr(mip, "_run_cbc", crash_once)
+    r = mip.solve_cbc(inst, "cmax", time_limit=60)
+    assert calls == [True, False] and r.meta["cbc_crashes"] == 1
+    assert r.value == pytest.approx(enum.solve(inst, "cmax").value)
+
+
+def test_cbc_crashing_twice_is_an_error_row_not_a_traceback(monkeypatch, tmp_path) -> None:
+    from matap.bench.runner import Job, run_job
+
+    inst = random_instance(2, n_tasks=5, n_skills=2, agents_per_skill=2)
+
+    def crash(*a, **k):
+        raise pulp.PulpSolverError("Pulp: Error while executing cbc")
+
+    monkeypatch.setattr(mip, "_run_cbc", crash)
+    with pytest.raises(RuntimeError, match="CBC failed twice"):
+        mip.solve_cbc(inst, "cmax", time_limit=5)
+    row, plan = run_job(Job("x", "mip", "cmax", 5.0), inst)
+    assert plan is None and row["status"] == "unknown" and "CBC failed twice" in row["error"]
+
+
+def test_short_limits_get_no_warm_start(monkeypatch) -> None:
+    """The bundled CBC can segfault with -mips and a short -sec: no warm start below the
+    threshold, a warm start above it."""
+    inst = random_instance(2, n_tasks=5, n_skills=2, agents_per_skill=2)
+    seen = []
+    real = mip._run_cbc
+    monkeypatch.setattr(mip, "_run_cbc", lambda m, tl, s, th, warm: seen.append(warm) or
+                        real(m, tl, s, th, warm))
+    mip.solve_cbc(inst, "cmax", time_limit=mip.WARM_START_MIN_TIME / 2)
+    mip.solve_cbc(inst, "cmax", time_limit=mip.WARM_START_MIN_TIME * 20)
+    assert seen == [False, True]
+
+
+def test_no_incumbent_is_unknown_with_the_bound(monkeypatch) -> None:
+    """CBC stopped before any solution, and no starting plan: status unknown, no value, no
+    traceback."""
+    inst = random_instance(2, n_tasks=5, n_skills=2, agents_per_skill=2)
+
+    def nothing(m, time_limit, seed, threads, warm):
+        m.prob.status, m.prob.sol_status = pulp.LpStatusNotSolved, pulp.LpSolutionNoSolutionFound
+        return "Result - Stopped on time limit\n\nLower bound:  3.5\n"
+
+    monkeypatch.setattr(mip, "_run_cbc", nothing)
+    r = mip.solve_cbc(inst, "cmax", time_limit=5, precheck=False)
+    assert r.status == "unknown" and r.plan is None and r.value is None
+    assert r.bound == pytest.approx(3.5)
 
 
 def test_cbc_log_parsing() -> None:
