@@ -1,0 +1,102 @@
+"""Plug-in methods (docs/plugins.md): by module path and through the entry-point group
+``matap.methods`` of an installed package. The example code is the one in the docs."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import matap
+from matap.errors import OptionError
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "matap" / "examples" / "e5-counterexample.json"
+
+
+def doc_blocks() -> tuple[str, str]:
+    text = (ROOT / "docs" / "plugins.md").read_text()
+    py = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    toml = re.search(r"```toml\n(.*?)```", text, re.S).group(1)
+    return py, toml
+
+
+def brute_first(inst: matap.Instance, last: bool) -> float:
+    """Independent replay of the rule: the plan the docs' method must return."""
+    st = matap.State(inst, safe=True)
+    while not st.done:
+        ok = [t for t in range(inst.n_tasks) if st.valid_tasks()[t]]
+        t = max(ok) if last else min(ok)
+        st.step(t, st.earliest_agents(t))
+    return matap.evaluate(inst, st.plan()).cmax
+
+
+@pytest.fixture
+def plugin_dir(tmp_path, monkeypatch):
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "matap_first.py").write_text(doc_blocks()[0])
+    monkeypatch.syspath_prepend(str(src))
+    return src
+
+
+def test_module_path_plugin(plugin_dir):
+    inst = matap.load(EXAMPLE)
+    for last in (False, True):
+        r = matap.solve(inst, "matap_first:solve", "cmax", last=last)
+        assert r.method == "matap_first:solve"
+        assert r.value == pytest.approx(brute_first(inst, last))
+    with pytest.raises(OptionError, match="'first_only'"):
+        matap.solve(inst, "matap_first:solve", "cmax", first_only=True)
+
+
+def test_bad_plugin_names_are_one_line_errors(tmp_path):
+    for bad in ("no_such_module_xyz:solve", "json:no_such_function", "nomethodatall"):
+        r = subprocess.run([sys.executable, "-m", "matap", "solve", str(EXAMPLE), "--method", bad,
+                            "--objective", "cmax"], capture_output=True, text=True)
+        assert r.returncode == 2, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1 and "--method" in r.stderr
+
+
+def test_installed_entry_point_plugin(tmp_path):
+    """pip-installs the docs' example package (offline, into a folder) and runs it by its
+    entry-point name from the command line and from bench."""
+    py, toml = doc_blocks()
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "matap_first.py").write_text(py)
+    (pkg / "pyproject.toml").write_text(
+        '[build-system]\nrequires = ["setuptools>=68"]\nbuild-backend = "setuptools.build_meta"\n\n'
+        '[project]\nname = "matap-first"\nversion = "0.1"\n\n'
+        '[tool.setuptools]\npy-modules = ["matap_first"]\n\n' + toml)
+    target = tmp_path / "site"
+    r = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+                        "--no-build-isolation", "--no-index", "--target", str(target), str(pkg)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(target), os.environ.get("PYTHONPATH", "")])}
+    r = subprocess.run([sys.executable, "-m", "matap", "solve", str(EXAMPLE), "--method", "first",
+                        "--objective", "cmax", "--json"], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["method"] == "first"
+    assert out["value"] == pytest.approx(brute_first(matap.load(EXAMPLE), False))
+    # without the package on the path the name is unknown: the entry point is what found it
+    r = subprocess.run([sys.executable, "-m", "matap", "solve", str(EXAMPLE), "--method", "first",
+                        "--objective", "cmax"], capture_output=True, text=True)
+    assert r.returncode == 2 and "unknown method 'first'" in r.stderr
+    # bench takes it too
+    inst_dir = tmp_path / "inst"
+    inst_dir.mkdir()
+    (inst_dir / EXAMPLE.name).write_bytes(EXAMPLE.read_bytes())
+    r = subprocess.run([sys.executable, "-m", "matap", "bench", "--instances", str(inst_dir),
+                        "--methods", "fcfs,first", "--objective", "cmax", "--out",
+                        str(tmp_path / "out")], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    rows = (tmp_path / "out" / "results.csv").read_text()
+    assert ",first," in rows
