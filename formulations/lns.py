@@ -16,9 +16,9 @@ repeatedly
 
 The window grows after a repair CP-SAT proves optimal (the neighbourhood was easy) and shrinks
 after one that times out. Every accepted plan is re-scored by the evaluator; the returned plan is
-never worse than the start. ``bound`` is the combinatorial lower bound of the full model (no
-proof of optimality comes from a restricted model), so ``status`` is ``optimal`` only when the
-value meets that bound.
+never worse than the start. ``bound`` is the combinatorial lower bound of
+:mod:`matap.formulations.bounds` (no proof of optimality comes from a restricted model),
+so ``status`` is ``optimal`` only when the value meets that bound.
 """
 
 from __future__ import annotations
@@ -29,12 +29,13 @@ import numpy as np
 from ortools.sat.python import cp_model
 
 from matap.instance import Instance
+from matap.interrupts import cpsat_solve
 from matap.mdp import InfeasibleInstance, check_objective
 from matap.plan import Plan, evaluate
 from matap.result import Result
 
 from . import _common as C
-from . import cpsat
+from . import bounds, cpsat
 from ._common import STOP
 
 DEFAULT_TIME = 10.0  # seconds when no time limit is given
@@ -161,17 +162,6 @@ class _Windows:
         self.size = max(2, self.size - 1)
 
 
-def lower_bound(inst: Instance, objective: str) -> float | None:
-    """A lower bound valid for every plan (the exact models' static bound), or None."""
-    try:
-        from .bounds import lower_bound as lb  # stronger bounds, when present
-    except ImportError:
-        lb = None
-    if lb is not None:
-        return float(lb(inst, objective))
-    return None
-
-
 def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
           hint: str | Plan | None = None, window: int = 8, repair_time: float = 1.0,
           workers: int = 1, max_digits: int = 3, iterations: int | None = None) -> Result:
@@ -212,7 +202,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     rng = np.random.default_rng(seed)
     win = _Windows(inst, rng, max(2, min(window, inst.n_tasks)))
     stats = {"repairs": 0, "improved": 0, "proved": 0, "timeouts": 0}
-    bound = lower_bound(inst, objective)
+    bound = bounds.lower_bound(inst, objective)
     td = C.TimeData.of(inst)
     while time.perf_counter() < deadline - 0.05:
         if iterations is not None and stats["repairs"] >= iterations:
@@ -234,7 +224,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
         prm.num_workers = int(workers)
         prm.random_seed = int(seed + stats["repairs"])
         prm.max_time_in_seconds = max(0.05, min(repair_time, deadline - time.perf_counter()))
-        st = solver.Solve(cpm.model)
+        st = cpsat_solve(solver, cpm.model)  # Ctrl-C: KeyboardInterrupt (matap.interrupts)
         stats["repairs"] += 1
         if st == cp_model.OPTIMAL:
             stats["proved"] += 1

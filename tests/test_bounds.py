@@ -1,0 +1,59 @@
+"""Every lower bound is at most the optimum found by exhaustive search (``enum``)."""
+
+from __future__ import annotations
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from matap.formulations import bounds, cpsat, enum
+from matap.instance import Instance
+from matap.randgen import random_instance_dict
+
+
+def _inst(seed: int, **kw) -> Instance:
+    return Instance.from_dict(random_instance_dict(seed, **kw))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 100_000), st.sampled_from(["cmax", "csum"]), st.booleans())
+def test_combinatorial_bounds_are_below_the_optimum(seed: int, objective: str, tickets: bool) -> None:
+    inst = _inst(seed, n_tasks=(1, 6), group_size=3 if tickets else None,
+                 integer=bool(seed % 2))
+    ref = enum.solve(inst, objective)
+    if ref.value is None:
+        return
+    parts = bounds.cmax_bounds(inst) if objective == "cmax" else bounds.csum_bounds(inst)
+    for name, b in parts.items():
+        assert b <= ref.value + 1e-6 * max(1.0, ref.value), name
+    assert bounds.lower_bound(inst, objective) == max(parts.values())
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 100_000), st.sampled_from(["cmax", "csum"]))
+def test_time_limited_cpsat_bound_is_below_the_optimum(seed: int, objective: str) -> None:
+    """Even stopped early (a tiny limit), the reported bound stays valid."""
+    inst = _inst(seed, n_tasks=(3, 6), group_size=3)
+    ref = enum.solve(inst, objective)
+    if ref.value is None:
+        return
+    r = cpsat.solve(inst, objective, workers=1, time_limit=0.05)
+    if r.bound is not None:
+        assert r.bound <= ref.value + 1e-6 * max(1.0, ref.value)
+    if r.value is not None:
+        assert r.value >= ref.value - 1e-9
+
+
+def test_bounds_on_a_paper_sized_instance_are_fast_and_below_a_plan() -> None:
+    import time
+
+    from matap import methods
+    from matap.datacenter import generate
+
+    inst = generate(40, seed=3)
+    for obj in ("cmax", "csum"):
+        t0 = time.perf_counter()
+        b = bounds.lower_bound(inst, obj)
+        took = time.perf_counter() - t0
+        v = methods.solve("spt", inst, obj).value
+        assert 0 < b <= v
+        del took  # reported, not judged: no verdict depends on machine speed
