@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from matap.graph import topological_order, twin_classes
 from matap.instance import Instance
 from matap.mdp import InfeasibleInstance, State
 from matap.plan import Plan, evaluate
@@ -98,28 +99,10 @@ class ArcStructure:
     order: list[int] = field(default_factory=list)
 
 
-def topological_order(inst: Instance) -> list[int]:
-    """Tasks in an order compatible with every precedence chain (Kahn's algorithm)."""
-    T = inst.n_tasks
-    indeg = (inst.pred >= 0).sum(axis=0).tolist()
-    stack = [t for t in range(T) if indeg[t] == 0][::-1]
-    out: list[int] = []
-    while stack:
-        u = stack.pop()
-        out.append(u)
-        for s in range(inst.n_skills):
-            v = int(inst.succ[s, u])
-            if v >= 0:
-                indeg[v] -= 1
-                if indeg[v] == 0:
-                    stack.append(v)
-    return out
-
-
 def arc_structure(inst: Instance) -> ArcStructure:
     """The candidate arcs of every agent (see the module docstring)."""
     T, S, A = inst.n_tasks, inst.n_skills, inst.n_agents
-    order = topological_order(inst)
+    order = topological_order(inst.succ, inst.pred, depth_first=True)
     before = np.zeros((T, T), dtype=bool)
     for u in reversed(order):  # successors first
         for s in range(S):
@@ -167,23 +150,6 @@ def blocks(inst: Instance, s: int) -> list[list[int]]:
             blk.append(int(inst.succ[s, blk[-1]]))
         out.append(blk)
     return out
-
-
-def twin_classes(inst: Instance) -> list[list[int]]:
-    """Groups (size >= 2) of interchangeable agents: same skill, ready time and transfers, no
-    ``next``. Swapping the whole sequences of two such agents changes no time."""
-    groups: dict[tuple, list[int]] = {}
-    for a in range(inst.n_agents):
-        if inst.next_task[a] >= 0:
-            continue
-        key = (
-            int(inst.agent_skill[a]),
-            float(inst.ready[a]),
-            inst.initial_transfer[a].tobytes(),
-            inst.agent_transfer(a).tobytes(),
-        )
-        groups.setdefault(key, []).append(a)
-    return [g for g in groups.values() if len(g) >= 2]
 
 
 def canonical_plan(inst: Instance, plan: Plan) -> Plan:

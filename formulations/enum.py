@@ -23,29 +23,10 @@ import time
 
 import numpy as np
 
+from matap.graph import twin_representative
 from matap.instance import Instance
 from matap.mdp import State
 from matap.result import Result
-
-
-def _twin_classes(inst: Instance) -> np.ndarray:
-    """cls[a]: smallest agent index interchangeable with a (same skill, times, no next)."""
-    cls = np.arange(inst.n_agents)
-    for a in range(inst.n_agents):
-        if inst.next_task[a] >= 0:
-            continue
-        for b in range(a):
-            if (
-                cls[b] == b
-                and inst.next_task[b] < 0
-                and inst.agent_skill[a] == inst.agent_skill[b]
-                and inst.ready[a] == inst.ready[b]
-                and np.array_equal(inst.initial_transfer[a], inst.initial_transfer[b])
-                and np.array_equal(inst.agent_transfer(a), inst.agent_transfer(b))
-            ):
-                cls[a] = b
-                break
-    return cls
 
 
 def _min_in(inst: Instance) -> np.ndarray:
@@ -66,7 +47,7 @@ class _Search:
         self.obj = objective
         self.deadline = deadline
         self.node_limit = node_limit
-        self.twins = _twin_classes(inst)
+        self.twins = twin_representative(inst)
         self.min_in = _min_in(inst)
         self.best = np.inf
         self.best_actions: list | None = None

@@ -20,12 +20,12 @@ A *ticket* is a group of tasks that the dispatching rules schedule as one job (p
 
 from __future__ import annotations
 
-import heapq
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
+from matap.graph import topological_order
 from matap.instance import Instance
 
 
@@ -150,25 +150,7 @@ def _build(inst: Instance) -> Tickets:
 
 def _topological(inst: Instance, tasks: list[int]) -> np.ndarray:
     """``tasks`` in a topological order of the precedence links among them (ties: index)."""
-    inside = set(tasks)
-    npend = {t: 0 for t in tasks}
-    for t in tasks:
-        for s in range(inst.n_skills):
-            u = int(inst.pred[s, t])
-            if u >= 0 and u in inside:
-                npend[t] += 1
-    heap = [t for t in tasks if npend[t] == 0]
-    heapq.heapify(heap)
-    out: list[int] = []
-    while heap:
-        t = heapq.heappop(heap)
-        out.append(t)
-        for s in range(inst.n_skills):
-            v = int(inst.succ[s, t])
-            if v >= 0 and v in inside:
-                npend[v] -= 1
-                if npend[v] == 0:
-                    heapq.heappush(heap, v)
+    out = topological_order(inst.succ, inst.pred, tasks)
     if len(out) != len(tasks):  # impossible for a valid instance (chains are acyclic)
         raise ValueError("precedence links inside a ticket form a cycle")
     return np.asarray(out, dtype=np.int64)

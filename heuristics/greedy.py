@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from matap.graph import topological_order
 from matap.instance import Instance
 from matap.mdp import DeadEnd, InfeasibleInstance, State, check_objective
 from matap.result import Result
@@ -37,23 +38,9 @@ _TIE = 1e-9
 def tails(inst: Instance) -> np.ndarray:
     """(T,) float: delta_t plus the longest path after t through precedence links (any skill),
     counting the durations of the later tasks and the mean transfer of every link used."""
-    T = inst.n_tasks
     per_skill = link_transfer(inst)
-    # topological order over all links (Kahn)
-    npred = (inst.pred >= 0).sum(axis=0)
-    stack = [t for t in range(T) if npred[t] == 0]
-    topo: list[int] = []
-    while stack:
-        t = stack.pop()
-        topo.append(t)
-        for s in range(inst.n_skills):
-            v = int(inst.succ[s, t])
-            if v >= 0:
-                npred[v] -= 1
-                if npred[v] == 0:
-                    stack.append(v)
     tail = inst.duration.astype(np.float64).copy()
-    for t in reversed(topo):
+    for t in reversed(topological_order(inst.succ, inst.pred)):
         best = 0.0
         for s in range(inst.n_skills):
             v = int(inst.succ[s, t])

@@ -547,23 +547,13 @@ class Instance:
 
 def _check_acyclic(succ: np.ndarray, pred: np.ndarray, tids: list[str], skills: list) -> None:
     """Reject a cycle in the union of all skills' precedence links (no plan could exist)."""
+    from .graph import topological_order
+
     S, T = succ.shape
-    indeg = (pred >= 0).sum(axis=0)
-    stack = list(np.flatnonzero(indeg == 0))
-    seen = 0
-    indeg = indeg.copy()
-    while stack:
-        u = stack.pop()
-        seen += 1
-        for s in range(S):
-            v = succ[s, u]
-            if v >= 0:
-                indeg[v] -= 1
-                if indeg[v] == 0:
-                    stack.append(v)
-    if seen < T:
+    order = topological_order(succ, pred)
+    if len(order) < T:
         # report one cycle: walk predecessors from a task left over
-        left = set(np.flatnonzero(indeg > 0).tolist())
+        left = set(range(T)) - set(order)
         u = min(left)
         path = [u]
         while True:

@@ -1,0 +1,81 @@
+"""Structure of an instance shared by the methods: orders over the precedence links and
+interchangeable (twin) agents.
+
+Precedence links are ``succ[s, u] = v`` / ``pred[s, v] = u`` ((S, T) int arrays, -1 = none;
+:class:`matap.instance.Instance`): on skill s, the agent that does u does v right after.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:  # matap.instance itself uses topological_order
+    from .instance import Instance
+
+
+def topological_order(succ: np.ndarray, pred: np.ndarray, tasks: Sequence[int] | None = None, *,
+                      depth_first: bool = False) -> list[int]:
+    """Tasks (all, or ``tasks``) in an order compatible with every link among them (Kahn's
+    algorithm over the links of all skills).
+
+    Ties: the smallest task index among the tasks whose predecessors are all placed; with
+    ``depth_first`` the task a placement has just released goes first (a stack seeded in index
+    order, successors pushed in skill order). On a cycle the order is shorter than the task
+    set: the tasks left out are those on or after a cycle.
+    """
+    S = succ.shape[0]
+    members = range(succ.shape[1]) if tasks is None else tasks
+    inside = None if tasks is None else set(int(t) for t in tasks)
+    pending = {}
+    for t in members:
+        t = int(t)
+        pending[t] = sum(1 for s in range(S) if pred[s, t] >= 0
+                         and (inside is None or int(pred[s, t]) in inside))
+    ready = [t for t in pending if pending[t] == 0]
+    out: list[int] = []
+    if depth_first:
+        ready.sort(reverse=True)
+        take, put = ready.pop, ready.append
+    else:
+        heapq.heapify(ready)
+        take, put = (lambda: heapq.heappop(ready)), (lambda v: heapq.heappush(ready, v))
+    while ready:
+        u = take()
+        out.append(u)
+        for s in range(S):
+            v = int(succ[s, u])
+            if v >= 0 and v in pending:
+                pending[v] -= 1
+                if pending[v] == 0:
+                    put(v)
+    return out
+
+
+def twin_classes(inst: Instance) -> list[list[int]]:
+    """Groups (size >= 2, agents in index order) of interchangeable agents: same skill, ready
+    time, initial transfers and transfers, no ``next``. Swapping the whole sequences of two
+    such agents changes no time."""
+    groups: dict[tuple, list[int]] = {}
+    for a in range(inst.n_agents):
+        if inst.next_task[a] >= 0:
+            continue
+        key = (
+            int(inst.agent_skill[a]),
+            float(inst.ready[a]),
+            inst.initial_transfer[a].tobytes(),
+            inst.agent_transfer(a).tobytes(),
+        )
+        groups.setdefault(key, []).append(a)
+    return [g for g in groups.values() if len(g) >= 2]
+
+
+def twin_representative(inst: Instance) -> np.ndarray:
+    """(A,) int: per agent, the smallest index of its twin class (itself when it has no twin)."""
+    cls = np.arange(inst.n_agents)
+    for g in twin_classes(inst):
+        cls[g] = g[0]
+    return cls
