@@ -13,10 +13,10 @@ from matap.mdp import InfeasibleInstance, State
 from matap.plan import Plan
 
 from ._tickets import tickets
-from .rules import decode_insert
+from .rules import RULES, decode_insert
 
-#: the rules that have a whole-ticket re-planning variant
-STABLE_RULES = ("fcfs", "spt", "lpt")
+#: the rules that have a whole-ticket re-planning variant (the registry's fcfs, spt, lpt)
+STABLE_RULES = RULES
 
 
 def stable_rule_solver(rule: str, reference: Instance):

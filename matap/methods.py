@@ -310,9 +310,9 @@ def replanning_solvers(name: str, reference: Instance, *, stable_tickets: bool =
     ``reference`` (:func:`matap.heuristics.replanning.stable_rule_solver`,
     docs/replanning.md); their hindsight stays the plain rule.
     """
-    plain = solver(name, time_limit=time_limit, seed=seed, **options)
-    if stable_tickets and name in ("fcfs", "spt", "lpt"):
-        from matap.heuristics.replanning import stable_rule_solver
+    from matap.heuristics.replanning import STABLE_RULES, stable_rule_solver
 
+    plain = solver(name, time_limit=time_limit, seed=seed, **options)
+    if stable_tickets and name in STABLE_RULES:
         return stable_rule_solver(name, reference), plain
     return plain, plain
