@@ -46,3 +46,15 @@ def test_rules_listed_in_the_doc_are_enforced(edit, key):
     with pytest.raises(FormatError) as e:
         Instance.from_dict(doc)
     assert e.value.where.startswith(key)
+
+
+def test_the_documented_maximum_is_the_enforced_one():
+    from matap.instance import MAX_TIME
+
+    assert MAX_TIME == 1e9 and "at most 1e9" in DOC.read_text()
+    doc = _examples()[0]
+    doc["tasks"][0]["duration"] = MAX_TIME
+    Instance.from_dict(doc)
+    doc["tasks"][0]["duration"] = 2 * MAX_TIME
+    with pytest.raises(FormatError, match="at most"):
+        Instance.from_dict(doc)
