@@ -36,7 +36,7 @@ from matap.instance import INSTANCE_FORMAT, Instance
 from matap.plan import evaluate
 
 AGENTS = {"DR": 8, "HW": 8, "WR": 3, "WS": 2}
-# ticket kinds and shares (shared/spec/datacenter.md)
+# ticket kinds and shares (docs/datacenter.md)
 KINDS = (
     (("load", "process"), 0.45),
     (("load", "process", "unload"), 0.30),

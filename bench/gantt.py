@@ -166,6 +166,7 @@ def draw(inst: Instance, plans: list[Plan], out: str | Path, *, titles: list[str
     """
     fig = gantt_figure(inst, plans, titles=titles)
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
+    from matap.jsonio import save_figure
+
+    save_figure(fig, out, dpi=dpi)  # atomic: whole or nothing
     return out

@@ -1,6 +1,6 @@
 """The benchmark runner: (instance, method, objective) jobs -> ``results.csv`` and ``plans/``.
 
-Contract (shared/spec/cli.md): one row per job with the columns ``instance, method, objective,
+Contract (`matap bench` results.csv): one row per job with the columns ``instance, method, objective,
 value, bound, status, time_s`` (extra columns follow them), every scored plan under
 ``plans/INSTANCE.METHOD.OBJECTIVE.json``. Rows are appended and flushed as jobs finish, so a
 killed run loses at most the jobs in flight, and a rerun with the same arguments skips every job

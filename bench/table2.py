@@ -1,7 +1,7 @@
 """``matap bench table2``: the paper's Table 2, regret of planning once and of re-planning.
 
 Grid (paper section 5.4): data-center instances of 40/60/80/100 tickets (8/8/3/2 agents), both
-objectives, low and high variance (shared/spec/datacenter.md), planning once and re-planning at
+objectives, low and high variance (docs/datacenter.md), planning once and re-planning at
 thresholds of 20/15/10/7.5 minutes; per cell the mean regret against looking into the future
 (the same method on the true times) and the mean number of re-plans, beside the paper's figures
 (its learned policy; shared/seed/matap-datacenter-paper.txt, Table 2).
@@ -378,7 +378,7 @@ def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[st
         "once and re-planning when a completion deviates from the plan by more than the "
         "threshold; in brackets the mean number of re-plans (rounded). Regret = 100 (realized "
         "- hindsight) / hindsight per instance, then averaged. True times: one draw per "
-        "(instance, variance) by `matap.uncertainty.realize` (shared/spec/datacenter.md), "
+        "(instance, variance) by `matap.uncertainty.realize` (docs/datacenter.md), "
         "shared by every method, objective and threshold. Re-planning model and the fate of "
         "moving agents: docs/replanning.md.",
         "",

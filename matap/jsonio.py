@@ -163,6 +163,28 @@ def _umask() -> int:
     return m
 
 
+IMAGE_FORMATS = ("png", "pdf", "svg")
+"""The picture formats every drawing command writes (by the file name's extension)."""
+
+
+def check_image_path(path: str | Path, flag: str = "--out") -> Path:
+    """``path`` as a picture to write: a known extension (:data:`IMAGE_FORMATS`), and a path that
+    can be created (:func:`check_output_path`). MatapInputError naming the flag otherwise."""
+    p = Path(path)
+    ext = p.suffix.lower().lstrip(".")
+    if ext not in IMAGE_FORMATS:
+        raise MatapInputError(f"{flag}: must name a {', '.join('.' + e for e in IMAGE_FORMATS)} "
+                              f"file, got {str(path)!r}")
+    return check_output_path(p)
+
+
+def save_figure(fig: Any, path: str | Path, **kw: Any) -> Path:
+    """``fig.savefig`` through :func:`atomic_write`: the picture appears whole or not at all."""
+    p = check_image_path(path)
+    ext = p.suffix.lower().lstrip(".")
+    return atomic_write(p, lambda tmp: fig.savefig(tmp, format=ext, **kw))
+
+
 def dumps(doc: Any, *, indent: int | None = None) -> str:
     """JSON text of ``doc`` (numpy values as plain Python); a NaN or an infinity, which JSON
     cannot hold, raises ``ValueError`` naming it instead of printing ``Infinity``."""

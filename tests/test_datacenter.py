@@ -387,7 +387,7 @@ def test_bad_params():
     (["--tickets", "0"], "--tickets: must be >= 1"),
     (["--agents", "XX=3"], '--agents: unknown skill "XX"'),
     (["--count", "0"], "--count: must be >= 1"),
-    (["--seed", "-1"], "--seed: must be >= 0"),
+    (["--seed", "-1"], "--seed: must be an integer in 0.."),
     (["--variance", "medium"], "--variance:"),
     (["--stagger", "-2"], "--stagger:"),
     (["--mix", "install=x"], "--mix: install must be a number"),

@@ -346,3 +346,149 @@ def test_no_command_prints_usage_on_stderr(tmp_path: Path):
     r = matap(cwd=tmp_path)
     assert r.returncode == 2 and r.stdout == ""
     assert "usage:" in r.stderr and "Traceback" not in r.stderr
+
+
+# ---------------------------------------------------------------- the error promise, every command
+_BAD = [
+    # output paths: a folder, under a file, an unsupported picture format
+    ("solve i.json --method fcfs --objective cmax --out adir", "adir"),
+    ("solve i.json --method fcfs --objective cmax --out afile/x.json", "afile"),
+    ("simulate i.json --method fcfs --objective cmax --out adir", "adir"),
+    ("simulate i.json --method fcfs --objective cmax --realized-out afile/x.json", "afile"),
+    ("import tsplib t.tsp --out adir", "adir"),
+    ("export i.json --objective cmax --out adir", "adir"),
+    ("export i.json --objective cmax --out afile/x.lp", "afile"),
+    ("gantt i.json p.json --out adir", "adir"),
+    ("gantt i.json p.json --out x.txt", "x.txt"),
+    ("gantt i.json p.json --out afile/x.png", "afile"),
+    ("generate --tickets 2 --out adir", "adir"),
+    ("generate --tickets 2 --out afile/x.json", "afile"),
+    ("generate --tickets 2 --out g.json --draw adir", "--draw"),
+    ("generate --tickets 2 --out g.json --draw afile/x.png", "afile"),
+    ("bench --instances inst --out afile --no-progress", "afile"),
+    ("train --objective cmax --out afile --instances 2", "afile"),
+    ("draw i.json --out x.txt", "--out"),
+    # flags: one seed range, counts, time limits, addresses
+    ("solve i.json --method cpsat --objective cmax --seed 2147483648", "--seed"),
+    ("solve i.json --method fcfs --objective cmax --seed -1", "--seed"),
+    ("solve i.json --method policy-sample --objective cmax --seed 1180591620717411303424", "--seed"),
+    ("simulate i.json --method fcfs --objective cmax --seed -1", "--seed"),
+    ("generate --tickets 2 --seed 2147483648 --out s.json", "--seed"),
+    ("bench --instances inst --seed -1 --out bb --no-progress", "--seed"),
+    ("solve i.json --method cpsat --objective cmax --workers -3", "--workers"),
+    ("solve i.json --method ls --objective cmax --time-limit inf", "--time-limit"),
+    ("solve i.json --method ls --objective cmax --time-limit nan", "--time-limit"),
+    ("solve i.json --method ls --objective cmax --time-limit 1e30", "--time-limit"),
+    ("solve i.json --method ls --objective cmax --iterations 0", "--iterations"),
+    ("solve i.json --method fcfs --objective cmax --iterations 5", "--iterations"),
+    ("bench --instances inst --scheduler notaurl --out bb --no-progress", "--scheduler"),
+    ("bench --instances inst --limit-instances 0 --out bb --no-progress", "--limit-instances"),
+    ("bench --instances inst --methods fcfs --iterations 5 --out bb --no-progress", "--iterations"),
+    ("generate --tickets 1000000000 --out big.json", "--tickets"),
+    ("generate --tickets 0 --out z.json", "--tickets"),
+    ("train --objective cmax --tickets 0 --out tr0 --instances 2", "--tickets"),
+    ("train --objective cmax --resume --out trnone --instances 2", "--resume"),
+    ("bench cfg-key.json --out bb --no-progress", "objectivs"),
+    ("bench cfg-method.json --out bb --no-progress", "gredy"),
+]
+
+
+@pytest.fixture(scope="module")
+def bad_inputs(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("bad")
+    _write(d / "i.json", base_doc())
+    assert matap("solve", "i.json", "--method", "fcfs", "--objective", "cmax", "--out", "p.json",
+                 cwd=d).returncode == 0
+    (d / "adir").mkdir()
+    (d / "afile").write_text("")
+    (d / "inst").mkdir()
+    _write(d / "inst" / "i.json", base_doc())
+    (d / "t.tsp").write_text("NAME: t\nTYPE: TSP\nDIMENSION: 3\nEDGE_WEIGHT_TYPE: EUC_2D\n"
+                             "NODE_COORD_SECTION\n1 0 0\n2 1 1\n3 2 2\nEOF\n")
+    part = {"label": "x", "instances": "inst", "methods": ["fcfs"]}
+    _write(d / "cfg-key.json", {"parts": [{**part, "objectivs": ["cmax"]}]})
+    _write(d / "cfg-method.json", {"parts": [{**part, "methods": ["gredy"]}]})
+    return d
+
+
+def _listing(d: Path) -> set[str]:
+    return {str(p.relative_to(d)) for p in d.rglob("*")}
+
+
+@pytest.mark.parametrize("cmd, name", _BAD, ids=[c for c, _ in _BAD])
+def test_bad_input_is_one_line_exit_2_and_leaves_nothing(bad_inputs: Path, cmd: str, name: str):
+    import shlex
+
+    before = _listing(bad_inputs)
+    r = matap(*shlex.split(cmd), cwd=bad_inputs)
+    assert_one_line_error(r, name)
+    assert _listing(bad_inputs) == before  # nothing partial: no *.tmp, no instance, no folder
+
+
+def test_failed_write_leaves_no_temporary_file(tmp_path: Path):
+    from matap.errors import MatapInputError
+    from matap.jsonio import atomic_write, write_json
+
+    (tmp_path / "adir").mkdir()
+    with pytest.raises(MatapInputError, match="adir"):
+        write_json({"a": 1}, tmp_path / "adir")
+
+    def half(tmp: Path) -> None:
+        tmp.write_text("partial")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(MatapInputError, match="No space"):
+        atomic_write(tmp_path / "x.json", half)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir"]
+
+
+def test_json_output_is_never_infinity():
+    import io
+    from contextlib import redirect_stdout
+
+    from matap.commands._common import emit_json
+
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        emit_json({"value": float("inf"), "bound": float("nan"), "ok": 1.5})
+    assert json.loads(buf.getvalue()) == {"value": None, "bound": None, "ok": 1.5}
+
+
+def test_evaluate_and_gantt_warn_on_a_plan_for_another_instance(work: Path):
+    doc = json.loads((work / "p.json").read_text())
+    doc["instance"] = "someone-else"
+    _write(work / "q.json", doc)
+    r = matap("evaluate", "i.json", "q.json", cwd=work)
+    assert r.returncode == 0 and "warning" in r.stderr and "someone-else" in r.stderr
+    r = matap("gantt", "i.json", "q.json", "--out", "g.png", cwd=work)
+    assert r.returncode == 0 and "someone-else" in r.stderr
+
+
+def test_a_method_failing_everywhere_is_reported_and_exits_1(insts: Path, tmp_path: Path):
+    p = driver(["bench", "--instances", str(insts), "--methods", "fcfs,boom", "--objective", "cmax",
+                "--out", "b", "--no-progress", "--no-gantt"], tmp_path)
+    out, err = p.communicate(timeout=TIMEOUT)
+    assert p.returncode == 1, err
+    assert "boom" in err and "Traceback" not in err
+    report = (tmp_path / "b" / "report.md").read_text()
+    assert "Failures" in report and "boom" in report and "2 of 2" in report
+
+
+def test_plan_files_among_the_instances_are_skipped_with_a_warning(insts: Path, tmp_path: Path):
+    r = matap("solve", str(insts / "s0.json"), "--method", "fcfs", "--objective", "cmax",
+              "--out", str(insts / "s0.plan.json"), cwd=tmp_path)
+    assert r.returncode == 0
+    r = matap("bench", "--instances", str(insts), "--methods", "fcfs", "--objective", "cmax",
+              "--out", "b", "--no-progress", "--no-gantt", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "warning" in r.stderr and "s0.plan.json" in r.stderr
+    assert sorted(row["instance"] for row in _csv_rows(tmp_path / "b" / "results.csv")) == \
+        ["s0", "s1"]
+
+
+def test_csv_floats_carry_no_binary_noise(tmp_path: Path):
+    from matap.bench.store import ResultStore
+
+    with ResultStore(tmp_path, ["k", "v"], ["k"]) as st:
+        st.add({"k": "a", "v": 773.6300000000002})
+    assert _csv_rows(tmp_path / "results.csv")[0]["v"] == "773.63"

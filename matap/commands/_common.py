@@ -20,6 +20,16 @@ MAX_TIME_LIMIT = 1e6
 """The largest time limit in seconds (about 11.6 days); ``inf`` is not a time limit."""
 
 
+MAX_TICKETS = 1000
+"""The most tickets ``generate`` and ``train`` draw per instance (about 3000 tasks: the transfer
+matrices already take hundreds of MB)."""
+
+
+def tickets_arg(name: str, value: int) -> int:
+    """A ticket count in 1 .. MAX_TICKETS."""
+    return int_range(name, value, 1, MAX_TICKETS)
+
+
 def emit_json(obj: Any) -> None:
     """Print one JSON object on stdout (the only thing ``--json`` prints there); a NaN or an
     infinity, which JSON cannot hold, becomes null rather than the non-JSON ``Infinity``."""
@@ -75,9 +85,26 @@ def seed_arg(name: str, value: Any) -> int:
 def int_range(name: str, value: int | None, lo: int, hi: int | None = None) -> int | None:
     """``value`` unless it is outside ``lo .. hi`` (None stays None)."""
     if value is not None and (value < lo or (hi is not None and value > hi)):
-        rng = f">= {lo}" if hi is None else f"in {lo}..{hi}"
+        rng = f">= {lo}" if hi is None else f">= {lo} and <= {hi}"
         raise MatapInputError(f"{name}: must be {rng}, got {value}")
     return value
+
+
+def warn_plan_instance(paths: list[str], plans: list[Any], inst: Any) -> None:
+    """A warning on stderr for each plan whose ``instance`` field names another instance than
+    ``inst`` (the plan may still fit it; evaluate and gantt go on)."""
+    for path, plan in zip(paths, plans, strict=True):
+        name = getattr(plan, "instance", None)
+        if name is None:
+            try:
+                from matap.jsonio import read_json
+
+                name = read_json(path).get("instance")
+            except MatapInputError:
+                name = None
+        if isinstance(name, str) and name and name != inst.name:
+            sys.stderr.write(f"matap: warning: {path} is a plan for instance {name!r}, not "
+                             f"{inst.name!r}\n")
 
 
 def nonneg_int(name: str, value: int) -> int:

@@ -16,12 +16,13 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from matap.commands._common import emit_json
+    from matap.commands._common import emit_json, warn_plan_instance
     from matap.instance import Instance
     from matap.plan import Plan, evaluate
 
     inst = Instance.load(args.instance)
     plan = Plan.load(args.plan, inst)
+    warn_plan_instance([args.plan], [plan], inst)
     sch = evaluate(inst, plan)
     if args.json:
         emit_json(sch.to_json(inst))

@@ -42,6 +42,9 @@ def run(args) -> int:
     fmt = args.format or ("mps" if str(args.out).endswith(".mps") else "lp")
     if fmt not in ("lp", "mps"):
         raise MatapInputError(f"--format: must be lp or mps, got {fmt!r}")
+    from matap.jsonio import check_output_path
+
+    check_output_path(args.out)
     inst = Instance.load(args.instance)
     from matap.formulations import mip
 
@@ -51,10 +54,13 @@ def run(args) -> int:
                       objective_constant=True)
     except InfeasibleInstance as e:
         raise MatapInputError(f"{args.instance}: the instance has no feasible plan ({e})") from None
+    from matap.jsonio import atomic_write
+
+    # atomic: parent folders created, a failed write leaves nothing behind
     if fmt == "mps":
-        m.prob.writeMPS(args.out)
+        atomic_write(args.out, lambda tmp: m.prob.writeMPS(str(tmp)))
     else:
-        m.prob.writeLP(args.out)
+        atomic_write(args.out, lambda tmp: m.prob.writeLP(str(tmp)))
     info = {"model": args.out, "format": fmt, "variables": m.prob.numVariables(),
             "constraints": m.prob.numConstraints(), "objective_constant": m.const, **m.info}
     if args.json:

@@ -16,14 +16,18 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from matap.bench.gantt import draw
+    from matap.commands._common import warn_plan_instance
     from matap.errors import MatapInputError
     from matap.instance import Instance
+    from matap.jsonio import check_image_path
     from matap.plan import Plan
 
     if len(args.plans) > 2:
         raise MatapInputError(f"PLAN: at most two plans, got {len(args.plans)}")
+    check_image_path(args.out)  # before any drawing: a bad --out is one line, nothing written
     inst = Instance.load(args.instance)
     plans = [Plan.load(p, inst) for p in args.plans]
+    warn_plan_instance(args.plans, plans, inst)
     path = draw(inst, plans, args.out, titles=args.title)
     print(f"wrote {path}")
     return 0

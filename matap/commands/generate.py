@@ -41,15 +41,13 @@ def run(args) -> int:
     from pathlib import Path
 
     from matap import datacenter as dc
-    from matap.commands._common import emit_json
+    from matap.commands._common import emit_json, seed_arg, tickets_arg
     from matap.errors import MatapInputError
     from matap.instance import Instance
     from matap.jsonio import write_json
 
-    if args.tickets < 1:
-        raise MatapInputError(f"--tickets: must be >= 1, got {args.tickets}")
-    if args.seed < 0:
-        raise MatapInputError(f"--seed: must be >= 0, got {args.seed}")
+    tickets_arg("--tickets", args.tickets)
+    seed_arg("--seed", args.seed)
     if args.count is not None and args.count < 1:
         raise MatapInputError(f"--count: must be >= 1, got {args.count}")
     if not (args.stagger >= 0 and args.stagger < float("inf")):
@@ -73,6 +71,12 @@ def run(args) -> int:
         seeds = list(range(args.seed, args.seed + args.count))
     if args.draw is not None and not str(args.draw).lower().endswith(".png"):
         raise MatapInputError(f"--draw: must name a .png file, got {args.draw}")
+    if args.draw is not None:
+        from matap.jsonio import check_image_path
+
+        check_image_path(args.draw, "--draw")  # before any instance is written
+    if args.count is not None:
+        seed_arg("--seed", args.seed + args.count - 1)
     rows = None
     if args.tickets_file is not None:  # every row checked before anything is written
         from matap.tickets import instance_dict, read_tickets
@@ -103,7 +107,12 @@ def run(args) -> int:
         if first is None:
             first = doc
     if args.draw is not None:
-        dc.draw(Instance.from_dict(first), args.draw)
+        try:
+            dc.draw(Instance.from_dict(first), args.draw)
+        except BaseException:  # a failed picture leaves no instance behind either
+            for w in written:
+                Path(w).unlink(missing_ok=True)
+            raise
     if args.json:
         emit_json({"files": written, "tasks": tasks, "draw": args.draw})
     else:

@@ -23,7 +23,9 @@ def run(args) -> int:
     from matap.errors import MatapInputError
     from matap.formulations import importers
     from matap.instance import Instance
+    from matap.jsonio import check_output_path
 
+    check_output_path(args.out)
     if args.format not in importers.FORMATS:
         raise MatapInputError(f"format: must be vallada-ruiz or tsplib, got {args.format!r}")
     if args.closing and args.format != "tsplib":

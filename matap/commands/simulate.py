@@ -55,16 +55,21 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from matap import methods
-    from matap.commands._common import emit_json, positive_float
+    from matap.commands._common import emit_json, seed_arg, time_limit_arg
     from matap.commands._methods import check_method
     from matap.errors import MatapInputError
     from matap.instance import Instance
+    from matap.jsonio import check_output_path
     from matap.mdp import check_objective
     from matap.simulate import check_same_structure, load_arrivals, simulate
     from matap.uncertainty import realize, spread
 
     check_objective(args.objective)
-    positive_float("--time-limit", args.time_limit)
+    time_limit_arg("--time-limit", args.time_limit)
+    seed_arg("--seed", args.seed)
+    for out in (args.out, args.realized_out):
+        if out:
+            check_output_path(out)  # before the run: a bad path wastes no time
     check_method(args.method, {})  # unknown method: exit 2 before reading anything
     if args.truth is None:
         spread(args.variance)

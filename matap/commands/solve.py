@@ -13,7 +13,10 @@ def add_arguments(p) -> None:
                    "mip-highs, policy, policy-sample")
     p.add_argument("--objective", required=True, help="cmax or csum")
     p.add_argument("--time-limit", type=float, default=None, help="seconds (exact and anytime methods)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the method (0..2**31-1)")
+    p.add_argument("--iterations", type=int, default=None,
+                   help="iteration budget of methods that have one (ls): the run is then "
+                        "reproducible bit for bit and the time limit does not apply")
     p.add_argument("--out", help="write the plan here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--timetable", default=None, metavar="OUT.csv",
@@ -31,13 +34,20 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from matap import methods as registry
-    from matap.commands._common import emit_json, positive_float
+    from matap.commands._common import emit_json, int_range, seed_arg, time_limit_arg
     from matap.commands._methods import check_method
     from matap.instance import Instance
+    from matap.jsonio import check_output_path
     from matap.mdp import check_objective
 
     check_objective(args.objective)
-    positive_float("--time-limit", args.time_limit)
+    time_limit_arg("--time-limit", args.time_limit)
+    seed_arg("--seed", args.seed)
+    int_range("--workers", args.workers, 1, 1024)
+    int_range("--samples", args.samples, 1)
+    int_range("--iterations", args.iterations, 1)
+    if args.out:
+        check_output_path(args.out)  # before the solve: a bad --out wastes no time
     check_method(args.method, {})  # unknown method: exit 2 before reading anything else
     from matap import timetable
 
@@ -55,6 +65,8 @@ def run(args) -> int:
         opts["samples"] = args.samples
     if args.workers is not None:
         opts["workers"] = args.workers
+    if args.iterations is not None:
+        opts["iterations"] = args.iterations
     if args.hint is not None:
         opts["hint"] = _hint(args.hint, inst)
     check_method(args.method, opts)  # an option the method does not take: exit 2

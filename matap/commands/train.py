@@ -50,7 +50,7 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import sys
 
-    from matap.commands._common import nonneg_int, positive_float
+    from matap.commands._common import nonneg_int, positive_float, seed_arg, tickets_arg
     from matap.datacenter import parse_agents
     from matap.errors import MatapInputError
     from matap.mdp import check_objective
@@ -68,7 +68,16 @@ def run(args) -> int:
             flag = "--" + name.replace("_", "-")
             raise MatapInputError(f"{flag}: must be >= 1, got {getattr(args, name)}")
     nonneg_int("--self-rounds", args.self_rounds)
+    tickets_arg("--tickets", args.tickets)
+    seed_arg("--seed", args.seed)
     agents = parse_agents(args.agents)
+    from pathlib import Path
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise MatapInputError(f"--out: {args.out} is a file (train writes a run folder)")
+    if args.resume and not (out / "last.pt").exists():
+        raise MatapInputError(f"--resume: nothing to resume in {args.out} (no last.pt)")
 
     import torch
 
