@@ -1,7 +1,9 @@
 """Benchmark presets: which instances, which methods, which objectives, which limits.
 
-Instances are generated deterministically (``matap.datacenter``) into ``OUT/instances/SET/``
-the first time a preset runs, and re-read afterwards, so a rerun is reproducible and resumable.
+Instances are generated deterministically (``matap.datacenter``, the ``paper`` profile unless a
+set names another) into ``CACHE/SET.PROFILE-vVERSION/`` (``--instance-cache``, default
+``out/instances``) the first time a preset runs, and re-read afterwards, so a rerun is
+reproducible and resumable; a new generator version or profile gets its own folder.
 """
 
 from __future__ import annotations
@@ -12,32 +14,40 @@ from pathlib import Path
 from matap.errors import MatapInputError
 
 RULES = ["fcfs", "spt", "lpt", "greedy", "ls"]
+#: the three readings of the paper's rules (heuristics/rules.py, docs/heuristics.md)
+READINGS = ["fcfs", "spt", "lpt", "fcfs-append", "spt-append", "lpt-append",
+            "fcfs-nd", "spt-nd", "lpt-nd"]
+TABLE1_LS_ITERATIONS = 300  # ls budget in table1: iterations (deterministic), ~0.3 s at 40 tickets
 EXACT = ["enum", "cpsat", "mip", "mip-highs"]
 
 
 @dataclass(frozen=True)
 class InstanceSet:
-    """``count`` data-center instances of ``tickets`` tickets, seeds ``seed0 ..``."""
+    """``count`` data-center instances of ``tickets`` tickets, seeds ``seed0 ..``, generator
+    profile ``profile`` (:data:`matap.datacenter.PROFILES`)."""
 
     name: str
     tickets: int
     agents: tuple[tuple[str, int], ...]
     count: int
     seed0: int
+    profile: str = "paper"
 
     def generate(self, root: Path, limit: int | None = None) -> list[Path]:
         from matap import datacenter as dc
 
-        folder = root / self.name
+        params = dc.profile(self.profile)
+        folder = root / f"{self.name}.{self.profile}-v{dc.GENERATOR_VERSION}"
         folder.mkdir(parents=True, exist_ok=True)
         agents = dict(self.agents)
         paths = []
         for k in range(self.count if limit is None else min(limit, self.count)):
             seed = self.seed0 + k
-            name = dc.instance_name(self.tickets, agents, seed)
+            name = dc.instance_name(self.tickets, agents, seed, profile=self.profile)
             p = folder / f"{name}.json"
             if not p.exists():
-                dc.generate(self.tickets, agents=agents, seed=seed, name=name).save(p)
+                dc.generate(self.tickets, agents=agents, seed=seed, name=name,
+                            params=params).save(p)
             paths.append(p)
         return paths
 
@@ -120,14 +130,22 @@ def default() -> Preset:
 
 
 def table1(count: int = 128) -> Preset:
+    """The paper's Table 1 grid at its size: 9 sets of 128 instances; the three readings of the
+    rules, greedy, ls (an iteration budget, so that a rerun gives the same plans) and the
+    policy. CP-SAT is left out: at 10 s per run it alone would take 6.4 h per objective on
+    this 2-core machine. The 40-ticket sets run first and 200 tickets last (the longest)."""
     parts = []
-    for (tickets, ag), _ in PAPER_TABLE1.items():
+    options = {}
+    order = sorted(PAPER_TABLE1, key=lambda k: (k[0] != 40, k[0]))
+    methods = tuple(READINGS + ["greedy", "ls"] + (["policy"] if _policy_available() else []))
+    for tickets, ag in order:
         s = InstanceSet(f"t1-{tickets}t-{'x'.join(map(str, ag))}", tickets, _agents(*ag), count,
                         20_000 + 1000 * tickets + sum(ag))
-        parts.append(Part(f"{tickets} tickets, {'/'.join(map(str, ag))} agents", s,
-                          _constructive() + ("cpsat",), time_limit=10.0,
-                          method_limits=(("ls", 3.0),)))
-    return Preset("table1", "the paper's Table 1 grid", tuple(parts), paper="table1")
+        label = f"{tickets} tickets, {'/'.join(map(str, ag))} agents"
+        parts.append(Part(label, s, methods, time_limit=None))
+        options[label] = {"ls": {"iterations": TABLE1_LS_ITERATIONS}}
+    return Preset("table1", "the paper's Table 1 grid (generator profile paper)", tuple(parts),
+                  paper="table1", extra={"options": options})
 
 
 def gaps(count: int = 4) -> Preset:

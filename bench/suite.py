@@ -130,9 +130,9 @@ def _config(path: Path) -> P.Preset:
             if not isinstance(g, dict):
                 raise MatapInputError(f"{where}.generate: expected an object")
             _no_extra(g, _GENERATE_KEYS, f"{where}.generate")
-            from matap import datacenter as dc
+            from matap.commands._dcflags import parse_agents
 
-            agents = dc.parse_agents(g.get("agents"))
+            agents = parse_agents(g.get("agents"), f"{where}.generate.agents")
             nums = {}
             for key, default, lo in (("tickets", 40, 1), ("count", 1, 1), ("seed", 0, 0)):
                 v = g.get(key, default)

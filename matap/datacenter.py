@@ -60,7 +60,6 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -72,7 +71,7 @@ SKILLS: tuple[str, ...] = ("DR", "HW", "WR", "WS")
 TICKET_TYPES: tuple[str, ...] = ("install", "replace", "repair", "decommission")
 DEFAULT_AGENTS: dict[str, int] = {"DR": 8, "HW": 8, "WR": 3, "WS": 2}
 GENERATOR = "matap.datacenter"
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2  # 2: travel_scale, the calibrated ``paper`` profile as the default
 TRAVEL_SKILLS: tuple[str, ...] = ("DR", "HW")  # skills that move through the facility graph
 
 # task kinds of each ticket type, in precedence order
@@ -87,7 +86,7 @@ _KIND_SKILLS = {"load": ["DR", "WR", "WS"], "process": ["DR", "HW"], "unload": [
 
 
 def _p(default: Any, mark: str, unit: str, doc: str) -> Any:
-    """A parameter field: default, mark (S, D, A, D/A), unit and a one-line description."""
+    """A parameter field: default, mark (S, D, A, D/A, C), unit and a one-line description."""
     return field(default=default, metadata={"mark": mark, "unit": unit, "doc": doc})
 
 
@@ -129,6 +128,9 @@ class DatacenterParams:
     dr_slow_speed_mps: float = _p(0.3, "D", "m/s", "DR speed in the last metres (docking)")
     dr_slow_m: float = _p(10.0, "D", "m", "DR slow approach at the end of every leg")
     dr_capacity_servers: int = _p(4, "D/A", "", "servers per DR trip (GaRo, up to 400 kg)")
+    travel_scale: float = _p(
+        2.0, "C", "", "factor on every DR and HW travel time (traffic, waits at doors and "
+        "elevators, detours the facility graph leaves out); spec profile 1.0")
     # human worker ----------------------------------------------------------------------------
     hw_speed_mps: tuple[float, float, float] = _p(
         (0.38, 0.76, 0.88), "S", "m/s",
@@ -150,7 +152,8 @@ class DatacenterParams:
     mix: tuple[float, float, float, float] = _p(
         (45.0, 30.0, 20.0, 5.0), "A", "%", "shares of install, replace, repair, decommission")
     servers_p: tuple[float, ...] = _p(
-        (0.5, 0.25, 0.15, 0.10), "A", "", "P(1, 2, 3, 4 servers) per install/replace/decomm.")
+        (0.9, 0.1), "C", "",
+        "P(1, 2, ... servers) per install/replace/decomm.; spec profile 0.5/0.25/0.15/0.10")
     install_min: float = _p(20.0, "D/A", "min", "median HW time per installed server")
     replace_min: float = _p(30.0, "D/A", "min", "median HW time per replaced server")
     hotswap_min: float = _p(10.0, "D/A", "min", "median part swap, hot-swap part")
@@ -159,7 +162,7 @@ class DatacenterParams:
     decommission_min: float = _p(15.0, "D/A", "min", "median HW time per removed server")
     check_min: float = _p(5.0, "D/A", "min", "check after every process task")
     process_sigma: float = _p(
-        0.3, "A", "", "lognormal sigma of the processing estimate across tickets")
+        0.35, "C", "", "lognormal sigma of the processing estimate across tickets; spec profile 0.3")
     decimals: int = _p(2, "A", "", "decimals of every time in the file (0.01 min)")
 
     # ---------------------------------------------------------------------------------------
@@ -255,7 +258,41 @@ class DatacenterParams:
         if extra:
             raise MatapInputError(f"meta.params.{extra[0]}: unknown generator parameter")
         kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
+        kw.setdefault("travel_scale", 1.0)  # generator version 1 had no travel scale
         return cls(**kw)
+
+
+#: Named parameter sets. ``paper`` (the default of :func:`generate_dict`, ``matap generate`` and
+#: every preset) moves the fields marked [C]: calibrated so that on 128 instances of 40 tickets
+#: (8/8/3/2 agents) the insertion rules land within 1.5 points of the paper's Table 1 (LPT
+#: -4.98% on C_max, SPT -7.87% on C_sum against FCFS; docs/datacenter.md, the study
+#: ``python -m matap.bench.calibrate_generator``). ``spec`` keeps the figures of the
+#: specification (generator version 1, the instances of the first reports).
+PROFILES: dict[str, DatacenterParams] = {
+    "paper": DatacenterParams(),
+    "spec": DatacenterParams(servers_p=(0.5, 0.25, 0.15, 0.10), process_sigma=0.3,
+                             travel_scale=1.0),
+}
+DEFAULT_PROFILE = "paper"
+
+
+def profile(name: str) -> DatacenterParams:
+    """The parameters of profile ``name`` (:data:`PROFILES`).
+
+    Raises
+    ------
+    MatapInputError
+        Unknown name; the message names the value and the known profiles.
+    """
+    if name not in PROFILES:
+        raise MatapInputError(
+            f"profile: unknown profile {name!r} (known: {', '.join(PROFILES)})")
+    return PROFILES[name]
+
+
+def profile_name(params: DatacenterParams) -> str:
+    """The name of the profile ``params`` equals, or ``"custom"``."""
+    return next((k for k, v in PROFILES.items() if v == params), "custom")
 
 
 # ------------------------------------------------------------------------------ the facility
@@ -423,89 +460,17 @@ def _point_times(fac: Facility, node: np.ndarray, room: np.ndarray, aisle: np.nd
     t = np.where(same_room, inner, t)
     if skill == "DR":
         t = np.where(t > 0, t + p.dock_min, 0.0)
-    return t
-
-
-# ------------------------------------------------------------------------------ flags
-def parse_agents(text: str | None) -> dict[str, int]:
-    """``"DR=8,HW=8,WR=3,WS=2"`` -> counts per skill (skills left out keep their default).
-
-    Raises
-    ------
-    MatapInputError
-        Unknown skill, repeated skill, malformed item, or a count below 1.
-    """
-    out = dict(DEFAULT_AGENTS)
-    if text is None:
-        return out
-    seen: set[str] = set()
-    for item in str(text).split(","):
-        item = item.strip()
-        if not item:
-            continue
-        key, eq, val = item.partition("=")
-        key = key.strip().upper()
-        if not eq:
-            raise MatapInputError(f'--agents: expected SKILL=COUNT, got "{item}"')
-        if key not in DEFAULT_AGENTS:
-            raise MatapInputError(
-                f'--agents: unknown skill "{key}" (expected {", ".join(SKILLS)})')
-        if key in seen:
-            raise MatapInputError(f'--agents: skill "{key}" given twice')
-        seen.add(key)
-        try:
-            n = int(val.strip())
-        except ValueError:
-            raise MatapInputError(f'--agents: {key} must be an integer, got "{val}"') from None
-        if n < 1:
-            raise MatapInputError(f"--agents: {key} must be >= 1 (every ticket needs it), got {n}")
-        out[key] = n
-    return out
-
-
-def parse_mix(text: str) -> tuple[float, float, float, float]:
-    """``"install=45,replace=30,repair=20,decommission=5"`` -> shares (ticket types left out: 0).
-
-    Raises
-    ------
-    MatapInputError
-        Unknown ticket type, repeated type, a negative or non-numeric share, or all shares 0.
-    """
-    share = dict.fromkeys(TICKET_TYPES, 0.0)
-    seen: set[str] = set()
-    for item in str(text).split(","):
-        item = item.strip()
-        if not item:
-            continue
-        key, eq, val = item.partition("=")
-        key = key.strip().lower()
-        if not eq:
-            raise MatapInputError(f'--mix: expected TYPE=SHARE, got "{item}"')
-        if key not in share:
-            raise MatapInputError(
-                f'--mix: unknown ticket type "{key}" (expected {", ".join(TICKET_TYPES)})')
-        if key in seen:
-            raise MatapInputError(f'--mix: ticket type "{key}" given twice')
-        seen.add(key)
-        try:
-            x = float(val)
-        except ValueError:
-            raise MatapInputError(f'--mix: {key} must be a number, got "{val}"') from None
-        if not (math.isfinite(x) and x >= 0):
-            raise MatapInputError(f"--mix: {key} must be a number >= 0, got {val.strip()}")
-        share[key] = x
-    if not sum(share.values()) > 0:
-        raise MatapInputError("--mix: the shares must not all be 0")
-    return tuple(share[k] for k in TICKET_TYPES)  # type: ignore[return-value]
+    return t * p.travel_scale
 
 
 def instance_name(n_tickets: int, agents: dict[str, int] | None, seed: int,
-                  variance: str | None = None) -> str:
-    """``dc-40t-s7``; non-default agents add ``-a4x4x2x1`` (DR, HW, WR, WS), a realization
-    ``-low`` or ``-high``."""
+                  variance: str | None = None, profile: str = DEFAULT_PROFILE) -> str:
+    """``dc-40t-s7``; non-default agents add ``-a4x4x2x1`` (DR, HW, WR, WS), a profile other
+    than the default ``-spec`` (its name), a realization ``-low`` or ``-high``."""
     agents = agents or DEFAULT_AGENTS
     tag = "" if agents == DEFAULT_AGENTS else "-a" + "x".join(str(agents[s]) for s in SKILLS)
-    return f"dc-{n_tickets}t{tag}-s{seed}" + (f"-{variance}" if variance else "")
+    ptag = "" if profile == DEFAULT_PROFILE else f"-{profile}"
+    return f"dc-{n_tickets}t{tag}{ptag}-s{seed}" + (f"-{variance}" if variance else "")
 
 
 # ------------------------------------------------------------------------------ the generator
@@ -530,7 +495,7 @@ def generate_dict(
     seed
         Seed of ``numpy.random.default_rng``; the same arguments give the same document.
     params
-        Every other number (default :class:`DatacenterParams`).
+        Every other number (default: the ``paper`` profile, :data:`PROFILES`).
     stagger
         Ready times uniform in [0, stagger] (0: every agent idle at time 0).
     name
@@ -540,20 +505,21 @@ def generate_dict(
         ticket with ``id``, ``type``, ``room``, ``aisle``, ``rack``, ``items``; ``n_tickets``
         must equal their number. The durations' random parts are still drawn from ``seed``.
     """
-    p = params or DatacenterParams()
+    p = params or PROFILES[DEFAULT_PROFILE]
     if isinstance(n_tickets, bool) or not isinstance(n_tickets, (int, np.integer)) or n_tickets < 1:
-        raise MatapInputError(f"--tickets: must be >= 1, got {n_tickets}")
+        raise MatapInputError(f"n_tickets: must be an integer >= 1, got {n_tickets!r}")
     if not (math.isfinite(stagger) and stagger >= 0):
-        raise MatapInputError(f"--stagger: must be >= 0, got {stagger}")
+        raise MatapInputError(f"stagger: must be >= 0, got {stagger}")
     counts = dict(DEFAULT_AGENTS)
     if agents:
         unknown = sorted(set(agents) - set(SKILLS))
         if unknown:
-            raise MatapInputError(f'--agents: unknown skill "{unknown[0]}"')
+            raise MatapInputError(
+                f'agents: unknown skill "{unknown[0]}" (expected {", ".join(SKILLS)})')
         counts.update(agents)
     for s in SKILLS:
         if counts[s] < 1:
-            raise MatapInputError(f"--agents: {s} must be >= 1, got {counts[s]}")
+            raise MatapInputError(f"agents.{s}: must be >= 1 (every ticket needs it), got {counts[s]}")
     fac = facility(p)
     rng = np.random.default_rng(seed)
     dec = p.decimals
@@ -667,6 +633,7 @@ def generate_dict(
         "n_tickets": N,
         "agents": {s: counts[s] for s in SKILLS},
         "stagger": float(stagger),
+        "profile": profile_name(p),
         "params": p.to_meta(),
         "ticket_types": {ty: int((ttype == i).sum()) for i, ty in enumerate(TICKET_TYPES)},
         "tickets": tickets_meta,
@@ -682,7 +649,8 @@ def generate_dict(
     }
     return {
         "format": INSTANCE_FORMAT,
-        "name": name if name is not None else instance_name(N, counts, seed),
+        "name": name if name is not None else instance_name(
+            N, counts, seed, profile=profile_name(p) if profile_name(p) != "custom" else DEFAULT_PROFILE),
         "time_unit": "min",
         "skills": list(SKILLS),
         "agents": agent_rows,
@@ -712,84 +680,3 @@ def params_of(inst: Instance | dict[str, Any]) -> DatacenterParams:
         raise MatapInputError(
             f'meta.generator: not a data-center instance (expected "{GENERATOR}")')
     return DatacenterParams.from_meta(meta.get("params", {}))
-
-
-# ------------------------------------------------------------------------------ the picture
-_TYPE_COLOURS = {"install": "tab:green", "replace": "tab:blue", "repair": "tab:orange",
-                 "decommission": "tab:red"}
-
-
-def draw(inst: Instance, path: str | Path, *, dpi: int = 110) -> Path:
-    """Draw the facility (one panel per floor) and the ticket racks of ``inst`` to a PNG.
-
-    Imports matplotlib (Agg backend) here only.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
-
-    p = params_of(inst)
-    fac = facility(p)
-    tickets = inst.meta.get("tickets", [])
-    depth = p.room_door_depth_m + p.aisle_length_m + 2.0
-    fig, axes = plt.subplots(p.floors, 1, figsize=(13, 1.9 * p.floors + 0.9), squeeze=False)
-    half = p.aisles_per_room * p.aisle_pitch_m / 2
-    for f in range(p.floors):
-        ax = axes[p.floors - 1 - f, 0]  # top floor on top
-        ax.plot([0, p.floor_length_m], [0, 0], color="0.6", lw=6, solid_capstyle="butt",
-                zorder=1)
-        for r in np.flatnonzero(fac.room_floor == f):
-            x0 = fac.room_x[r] - p.room_width_m / 2
-            ax.add_patch(Rectangle((x0 + 0.5, -depth), p.room_width_m - 1, depth - 1.5,
-                                   fill=False, ec="0.3", lw=1))
-            for a in range(p.aisles_per_room):
-                xa = fac.room_x[r] - half + (a + 0.5) * p.aisle_pitch_m
-                ax.plot([xa, xa], [-p.room_door_depth_m, -p.room_door_depth_m - p.aisle_length_m],
-                        color="0.85", lw=1, zorder=0)
-            ax.text(fac.room_x[r], -depth + 1.0, f"R{r}", ha="center", va="bottom", fontsize=8)
-        if f == 0:
-            ax.add_patch(Rectangle((0.5, -depth), p.warehouse_length_m - 1, depth - 1.5,
-                                   fc="0.93", ec="0.3", lw=1))
-            ax.text(p.warehouse_length_m / 2, -depth + 1.0, "warehouse", ha="center",
-                    va="bottom", fontsize=8)
-            ax.plot(fac.x[WS_NODE], fac.y[WS_NODE], "s", color="k", ms=8)
-            ax.annotate("WS x2", (fac.x[WS_NODE], fac.y[WS_NODE]), xytext=(-26, 4),
-                        textcoords="offset points", fontsize=7)
-            ax.plot(fac.x[DR_HOME_NODE], fac.y[DR_HOME_NODE], "D", color="tab:purple", ms=6)
-            ax.annotate("DR bays", (fac.x[DR_HOME_NODE], fac.y[DR_HOME_NODE]), xytext=(4, -10),
-                        textcoords="offset points", fontsize=7)
-        if f == p.staging_floor:
-            ax.plot(fac.x[STAGING_NODE], fac.y[STAGING_NODE], "^", color="tab:brown", ms=8)
-            ax.annotate("HW staging", (fac.x[STAGING_NODE], fac.y[STAGING_NODE]),
-                        xytext=(-52, -2), textcoords="offset points", fontsize=7)
-        for x in p.elevator_x_m:
-            ax.add_patch(Rectangle((x - 2.5, 0.8), 5, 4, fc="tab:gray", ec="k", lw=0.8))
-            ax.text(x + 3.5, 2.8, "elev.", ha="left", va="center", fontsize=7)
-        for t in tickets:
-            if t.get("floor") != f:
-                continue
-            r = int(str(t["room"])[1:])
-            xr = fac.room_x[r] - half + (t["aisle"] + 0.5) * p.aisle_pitch_m
-            yr = -p.room_door_depth_m - (t["rack"] + 0.5) * p.rack_width_m
-            ax.plot(xr, yr, "o", color=_TYPE_COLOURS.get(t["type"], "k"), ms=5, zorder=3)
-            ax.annotate(t["id"], (xr, yr), xytext=(2, 2), textcoords="offset points",
-                        fontsize=5, zorder=3)
-        ax.set_xlim(-2, p.floor_length_m + 2)
-        ax.set_ylim(-depth - 1, 12)
-        ax.set_aspect("equal")
-        ax.set_ylabel(f"floor {f}")
-        ax.tick_params(labelsize=7)
-    axes[-1, 0].set_xlabel("m along the corridor")
-    handles = [plt.Line2D([], [], marker="o", ls="", color=c, label=k)
-               for k, c in _TYPE_COLOURS.items()]
-    fig.tight_layout(rect=(0, 0, 1, 0.93))
-    fig.legend(handles=handles, loc="upper right", ncol=4, fontsize=8, frameon=False)
-    fig.suptitle(f"{inst.name}: {len(tickets)} tickets at their racks", fontsize=10, x=0.01,
-                 ha="left")
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
-    return out

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from matap import datacenter as dc
 from matap.cli import main
+from matap.commands._dcflags import parse_agents, parse_mix
 from matap.errors import MatapInputError
 from matap.instance import Instance
 from matap.jsonio import write_json
@@ -160,18 +161,19 @@ def test_ticket_kind_mix_and_servers(many):
         assert abs(freq - share) < 4 * np.sqrt(share * (1 - share) / n), (ty, freq)
     servers = [t["items"] for inst in many for t in inst.meta["tickets"] if t["type"] != "repair"]
     counts = np.bincount(servers, minlength=5)[1:] / len(servers)
-    assert np.allclose(counts, [0.5, 0.25, 0.15, 0.10], atol=0.02)
+    expect = list(P.servers_p) + [0.0] * (4 - len(P.servers_p))
+    assert np.allclose(counts, expect, atol=0.02)
     assert all(t["items"] == 1 for inst in many for t in inst.meta["tickets"]
                if t["type"] == "repair")
 
 
 def test_mix_flag():
-    assert dc.parse_mix("install=45,replace=30,repair=20,decommission=5") == P.mix
-    only = P.replace(mix=dc.parse_mix("decommission=1"))
+    assert parse_mix("install=45,replace=30,repair=20,decommission=5") == P.mix
+    only = P.replace(mix=parse_mix("decommission=1"))
     doc = dc.generate_dict(30, seed=0, params=only)
     assert {t["type"] for t in doc["meta"]["tickets"]} == {"decommission"}
     assert len(doc["tasks"]) == 60 and doc["meta"]["params"]["mix"] == [0, 0, 0, 1]
-    mature = P.replace(mix=dc.parse_mix("install=25,replace=45,repair=25,decommission=5"))
+    mature = P.replace(mix=parse_mix("install=25,replace=45,repair=25,decommission=5"))
     types = [t["type"] for s in range(40)
              for t in dc.generate_dict(40, seed=s, params=mature)["meta"]["tickets"]]
     assert abs(types.count("replace") / len(types) - 0.45) < 0.04
@@ -241,7 +243,7 @@ def test_transfer_times_by_hand():
             corridor = abs(x_door - P.warehouse_door_x_m)
         metres = P.workstation_depth_m + corridor + P.room_door_depth_m + abs(ax) + ay
         ride = P.elevator_first_floor_min + P.elevator_extra_floor_min * (t["floor"] - 1)
-        want = metres / v + 2 * door + rides * ride + dock
+        want = (metres / v + 2 * door + rides * ride + dock) * P.travel_scale
         assert inst.transfer[0][u, w] == pytest.approx(want, abs=0.006)
         assert inst.transfer[0][w, u] == inst.transfer[0][u, w]
         # HW from the staging point (floor 0, same corridor)
@@ -250,7 +252,8 @@ def test_transfer_times_by_hand():
             metres = P.staging_depth_m + abs(x_door - P.staging_x_m) + P.room_door_depth_m \
                 + abs(ax) + ay
             hw = inst.agents_of_skill[1][0]
-            assert inst.initial_transfer[hw, w] == pytest.approx(metres / hw_v + door, abs=0.006)
+            assert inst.initial_transfer[hw, w] == pytest.approx(
+                (metres / hw_v + door) * P.travel_scale, abs=0.006)
     assert checked >= {0, 1, 2}
 
 
@@ -283,9 +286,9 @@ def test_transfer_times_are_consistent(seed):
     other_floor = [dr[proc[i], proc[k]] for i in range(len(proc)) for k in range(len(proc))
                    if where[i][1] != where[k][1]]
     assert same_room and other_floor and max(same_room) < min(other_floor)
-    # WS legs stay within the spec's 2-7 minutes (derived [D])
-    legs = dr[np.ix_(at_ws, proc)]
-    assert 1.5 <= legs.min() and legs.max() <= 7.0
+    # WS legs stay within the spec's 2-7 minutes (derived [D]), times the calibrated travel scale
+    legs = dr[np.ix_(at_ws, proc)] / P.travel_scale
+    assert 1.5 <= legs.min() and legs.max() <= 7.0 + 0.01
     assert np.all(inst.transfer[2] == P.wr_changeover_min)
     assert np.all(inst.transfer[3] == P.ws_changeover_min)
 
@@ -354,13 +357,13 @@ def test_generated_instances_are_feasible():
 ])
 def test_bad_agents(text, message):
     with pytest.raises(MatapInputError, match=re.escape(message)) as e:
-        dc.parse_agents(text)
+        parse_agents(text)
     assert str(e.value).startswith("--agents: ") and "\n" not in str(e.value)
 
 
 def test_agents_defaults_and_partial():
-    assert dc.parse_agents(None) == dc.DEFAULT_AGENTS
-    assert dc.parse_agents("dr=10,HW=10") == {"DR": 10, "HW": 10, "WR": 3, "WS": 2}
+    assert parse_agents(None) == dc.DEFAULT_AGENTS
+    assert parse_agents("dr=10,HW=10") == {"DR": 10, "HW": 10, "WR": 3, "WS": 2}
 
 
 @pytest.mark.parametrize("text, message", [
@@ -369,7 +372,7 @@ def test_agents_defaults_and_partial():
 ])
 def test_bad_mix(text, message):
     with pytest.raises(MatapInputError, match=re.escape(message)):
-        dc.parse_mix(text)
+        parse_mix(text)
 
 
 def test_bad_params():
@@ -391,6 +394,7 @@ def test_bad_params():
     (["--variance", "medium"], "--variance:"),
     (["--stagger", "-2"], "--stagger:"),
     (["--mix", "install=x"], "--mix: install must be a number"),
+    (["--profile", "fancy"], "--profile: unknown profile 'fancy' (known: paper, spec)"),
 ])
 def test_cli_rejects_bad_flags_in_one_line(tmp_path, capsys, args, message):
     out = tmp_path / "x.json"
@@ -447,7 +451,7 @@ def test_draw(tmp_path, capsys):
 def test_docs_table_lists_every_parameter_with_default_and_mark():
     text = (ROOT / "docs" / "datacenter.md").read_text()
     rows = {m.group(1): (m.group(2).strip(), m.group(3).strip())
-            for m in re.finditer(r"^\| `(\w+)` \| ([^|]*) \|[^|]*\| (\[[SDA/]+\]) \|", text,
+            for m in re.finditer(r"^\| `(\w+)` \| ([^|]*) \|[^|]*\| (\[[SDAC/]+\]) \|", text,
                                  re.MULTILINE)}
     for f in dataclasses.fields(dc.DatacenterParams):
         assert f.name in rows, f.name
@@ -456,3 +460,57 @@ def test_docs_table_lists_every_parameter_with_default_and_mark():
         assert rows[f.name][0] == ", ".join(f"{x:g}" for x in vals), f.name
         assert rows[f.name][1] == f"[{f.metadata['mark']}]", f.name
     assert set(rows) == {f.name for f in dataclasses.fields(dc.DatacenterParams)}
+
+
+# ----------------------------------------------------------------------------- profiles
+def test_profiles_differ_only_in_the_calibrated_fields():
+    paper, spec = dc.PROFILES["paper"], dc.PROFILES["spec"]
+    assert paper == dc.DatacenterParams()  # the dataclass defaults are the default profile
+    moved = {f.name for f in dataclasses.fields(dc.DatacenterParams)
+             if getattr(paper, f.name) != getattr(spec, f.name)}
+    marked = {f.name for f in dataclasses.fields(dc.DatacenterParams) if f.metadata["mark"] == "C"}
+    assert moved == marked == {"servers_p", "process_sigma", "travel_scale"}
+
+
+def test_generate_defaults_to_the_paper_profile_and_cli_profile_flag(tmp_path):
+    doc = dc.generate_dict(5, seed=4)
+    assert doc["meta"]["profile"] == "paper" and doc["name"] == "dc-5t-s4"
+    assert dc.params_of(doc) == dc.PROFILES["paper"]
+    out = tmp_path / "d"
+    assert main(["generate", "--tickets", "5", "--seed", "4", "--count", "1", "--out", str(out)]) == 0
+    assert json.loads((out / "dc-5t-s4.json").read_text()) == json.loads(json.dumps(doc))
+    assert main(["generate", "--tickets", "5", "--seed", "4", "--profile", "spec", "--count", "1",
+                 "--out", str(out)]) == 0
+    spec = json.loads((out / "dc-5t-spec-s4.json").read_text())
+    assert spec["meta"]["profile"] == "spec"
+    want = dc.generate_dict(5, seed=4, params=dc.PROFILES["spec"])
+    assert spec == json.loads(json.dumps(want))
+
+
+def test_travel_scale_multiplies_every_travel_time():
+    base = dc.PROFILES["spec"]
+    a = Instance.from_dict(dc.generate_dict(12, seed=3, params=base))
+    b = Instance.from_dict(dc.generate_dict(12, seed=3, params=base.replace(travel_scale=2.5)))
+    for s in (0, 1):  # DR, HW; rounding: 2.5 x 0.005 + 0.005
+        np.testing.assert_allclose(b.transfer[s], 2.5 * a.transfer[s], atol=0.018)
+    np.testing.assert_allclose(b.initial_transfer[:16], 2.5 * a.initial_transfer[:16], atol=0.018)
+    np.testing.assert_array_equal(b.duration, a.duration)  # durations untouched
+    np.testing.assert_array_equal(b.transfer[2:], a.transfer[2:])  # WR, WS changeovers
+
+
+def test_version_1_params_read_with_travel_scale_1():
+    meta = dc.PROFILES["spec"].to_meta()
+    del meta["travel_scale"]
+    assert dc.DatacenterParams.from_meta(meta) == dc.PROFILES["spec"]
+
+
+def test_library_errors_name_the_key_not_a_flag():
+    with pytest.raises(MatapInputError, match=r"^n_tickets: "):
+        dc.generate_dict(0)
+    with pytest.raises(MatapInputError, match=r"^agents\.WS: must be >= 1"):
+        dc.generate_dict(3, agents={"WS": 0})
+    with pytest.raises(MatapInputError, match=r"^stagger: "):
+        dc.generate_dict(3, stagger=-1.0)
+    with pytest.raises(MatapInputError, match=r"^profile: unknown profile 'x' \(known: paper, spec\)"):
+        dc.profile("x")
+    assert not hasattr(dc, "parse_agents") and not hasattr(dc, "draw")

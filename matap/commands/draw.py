@@ -21,6 +21,8 @@ def run(args) -> int:
         raise MatapInputError(f"--out: must name a .png file, got {args.out}")
     inst = Instance.load(args.instance)
     dc.params_of(inst)  # not a generated instance: one line, exit 2
-    dc.draw(inst, args.out)
+    from matap.datacenter_draw import draw
+
+    draw(inst, args.out)
     print(f"wrote {args.out}")
     return 0

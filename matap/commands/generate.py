@@ -24,6 +24,9 @@ def add_arguments(p) -> None:
     p.add_argument("--variance", default=None,
                    help="low or high: write one draw of the true times (matap.uncertainty) "
                         "instead of the estimates; meta.realized says so")
+    p.add_argument("--profile", default="paper",
+                   help="generator parameters: paper (default; calibrated to the paper's Table 1) "
+                        "or spec (the specification's figures); docs/datacenter.md")
     p.add_argument("--mix", default=None,
                    help="ticket shares, default install=45,replace=30,repair=20,decommission=5 "
                         "(types left out get 0)")
@@ -42,6 +45,7 @@ def run(args) -> int:
 
     from matap import datacenter as dc
     from matap.commands._common import emit_json, seed_arg, tickets_arg
+    from matap.commands._dcflags import parse_agents, parse_mix, parse_profile
     from matap.errors import MatapInputError
     from matap.instance import Instance
     from matap.jsonio import write_json
@@ -52,10 +56,10 @@ def run(args) -> int:
         raise MatapInputError(f"--count: must be >= 1, got {args.count}")
     if not (args.stagger >= 0 and args.stagger < float("inf")):
         raise MatapInputError(f"--stagger: must be a number >= 0, got {args.stagger}")
-    agents = dc.parse_agents(args.agents)
-    params = dc.DatacenterParams()
+    agents = parse_agents(args.agents)
+    params = parse_profile(args.profile)
     if args.mix is not None:
-        params = params.replace(mix=dc.parse_mix(args.mix))
+        params = params.replace(mix=parse_mix(args.mix))
     if args.variance is not None:
         from matap.uncertainty import realize, spread
 
@@ -96,7 +100,8 @@ def run(args) -> int:
                                 name=stem if args.count is None else f"{stem}-s{seed}")
         if args.variance is not None:
             inst = realize(Instance.from_dict(doc), args.variance, seed)
-            name = (dc.instance_name(args.tickets, agents, seed, args.variance) if rows is None
+            name = (dc.instance_name(args.tickets, agents, seed, args.variance, args.profile)
+                    if rows is None
                     else f"{doc['name']}-{args.variance}")
             doc = dataclasses.replace(inst, name=name).to_dict()
         name = doc["name"]
@@ -107,8 +112,10 @@ def run(args) -> int:
         if first is None:
             first = doc
     if args.draw is not None:
+        from matap.datacenter_draw import draw
+
         try:
-            dc.draw(Instance.from_dict(first), args.draw)
+            draw(Instance.from_dict(first), args.draw)
         except BaseException:  # a failed picture leaves no instance behind either
             for w in written:
                 Path(w).unlink(missing_ok=True)

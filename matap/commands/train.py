@@ -51,7 +51,7 @@ def run(args) -> int:
     import sys
 
     from matap.commands._common import nonneg_int, positive_float, seed_arg, tickets_arg
-    from matap.datacenter import parse_agents
+    from matap.commands._dcflags import parse_agents
     from matap.errors import MatapInputError
     from matap.mdp import check_objective
 
