@@ -132,6 +132,7 @@ class _LeanData:
 
     def __init__(self, inst: Instance):
         T, S = inst.n_tasks, inst.n_skills
+        self.inst = inst
         self.T = T
         self.dur = inst.duration.astype(float).tolist()
         self.skills = [ts.tolist() for ts in inst.task_skills]
@@ -275,6 +276,46 @@ class _LeanState:
             for a in agents:
                 seqs[a].append(t)
         return Plan.from_lists(seqs)
+
+    # the rest of matap.mdp.ConstructionMDP (not used on the decoder's hot path)
+    @property
+    def inst(self) -> Instance:
+        return self.d.inst
+
+    @property
+    def done(self) -> bool:
+        return self.n_remaining == 0
+
+    def valid_tasks(self) -> np.ndarray:
+        """(T,) bool: conditions 1-4 (the plain mask)."""
+        skills, bound_at, free = self.d.skills, self.bound_at, self.free
+        return np.array([self.remaining[t] and not self.npred[t]
+                         and all(bound_at[s][t] >= 0 or free[s] > 0 for s in skills[t])
+                         for t in range(self.d.T)], dtype=bool)
+
+    def skill_candidates(self, t: int) -> list[np.ndarray]:
+        out = []
+        for s in self.d.skills[t]:
+            b = self.bound_at[s][t]
+            out.append(np.array([b] if b >= 0 else
+                                [a for a in self.d.agents_of_skill[s] if self.bound[a] < 0],
+                                dtype=np.int64))
+        return out
+
+    def earliest_agents(self, t: int) -> tuple[int, ...]:
+        return self.choose(t, np.full(len(self.bound_at), -1, dtype=np.int64))
+
+    def objective_value(self, objective: str) -> float:
+        if objective == "csum":
+            return float(sum(self.d.ready)) + self.zsum
+        return float(self.max_ready)
+
+
+def lean_state(inst: Instance) -> _LeanState:
+    """The pure-Python replica of the plain MDP at the root of ``inst`` (a
+    :class:`matap.mdp.ConstructionMDP`; it equals the safe mode where
+    ``ChainStructure.trivially_safe``)."""
+    return _LeanState.root(_LeanData(inst))
 
 
 @dataclass

@@ -342,3 +342,43 @@ class BatchedEnv:
                             seqs[a].append(int(tasks[b, j]))
             out.append(Plan.from_lists(seqs))
         return out
+
+
+class EnvRow:
+    """One instance as a one-row :class:`BatchedEnv`, behind the single-state contract
+    :class:`matap.mdp.ConstructionMDP` (numpy in, numpy out; for the conformance test and for
+    callers that drive one construction)."""
+
+    def __init__(self, inst: Instance, *, safe: bool = True, device: str | torch.device = "cpu"):
+        self.inst = inst
+        self.env = BatchedEnv([inst], safe=safe, device=device)
+
+    @property
+    def done(self) -> bool:
+        return bool(self.env.done[0])
+
+    def _t(self, t: int) -> torch.Tensor:
+        return torch.tensor([int(t)], dtype=torch.long, device=self.env.device)
+
+    def valid_tasks(self) -> np.ndarray:
+        return self.env.valid_tasks()[0, : self.inst.n_tasks].cpu().numpy()
+
+    def skill_candidates(self, t: int) -> list[np.ndarray]:
+        m = self.env.agent_choice_mask(self._t(t))[0].cpu().numpy()  # (S, A)
+        return [np.flatnonzero(m[s]) for s in self.inst.task_skills[t].tolist()]
+
+    def earliest_agents(self, t: int) -> tuple[int, ...]:
+        ea = self.env.earliest_agents(self._t(t))[0].tolist()
+        return tuple(int(ea[s]) for s in self.inst.task_skills[t].tolist())
+
+    def step(self, t: int, agents: Sequence[int]) -> float:
+        ag = torch.full((1, self.env.S), -1, dtype=torch.long, device=self.env.device)
+        for a in agents:
+            ag[0, int(self.inst.agent_skill[a])] = int(a)
+        return float(self.env.step(self._t(t), ag)[0])
+
+    def objective_value(self, objective: str) -> float:
+        return float(self.env.objective(objective)[0])
+
+    def plan(self) -> Plan:
+        return self.env.plans()[0]

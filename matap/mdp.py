@@ -28,6 +28,7 @@ optimal one).
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -52,6 +53,48 @@ class FeasibilityUnknown(Exception):
 
 class DeadEnd(Exception):
     """Tasks remain but no valid action exists (only possible with ``safe=False``)."""
+
+
+@runtime_checkable
+class ConstructionMDP(Protocol):
+    """The one contract of a construction state over one instance (its implementations:
+    :class:`State`, the reference; ``matap.learned.env.EnvRow``, a row of the batched torch
+    environment; ``matap.heuristics.local_search.lean_state``, the pure-Python replica of the
+    plain transition). ``tests/test_mdp_contract.py`` drives every implementation with the same
+    actions and checks that they agree with :class:`State` on every member below.
+    """
+
+    inst: Instance
+
+    @property
+    def done(self) -> bool:
+        """No task left."""
+        ...
+
+    def valid_tasks(self) -> np.ndarray:
+        """(T,) bool: the tasks the state's mode allows now."""
+        ...
+
+    def skill_candidates(self, t: int) -> list[np.ndarray]:
+        """For each required skill of t (in skill order), the agents allowed for it."""
+        ...
+
+    def earliest_agents(self, t: int) -> tuple[int, ...]:
+        """Per required skill of t, the allowed agent that can start t earliest (lowest index on
+        ties)."""
+        ...
+
+    def step(self, t: int, agents: Sequence[int]) -> float:
+        """Take task t with ``agents`` (one per required skill, in skill order); returns z_t."""
+        ...
+
+    def objective_value(self, objective: str) -> float:
+        """The objective of the construction so far (of the plan, once done)."""
+        ...
+
+    def plan(self) -> Plan:
+        """Each agent's tasks in the order they were taken."""
+        ...
 
 
 def check_objective(objective: str) -> Objective:
