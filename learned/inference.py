@@ -179,3 +179,39 @@ def solve_sample(inst: Instance, objective: str, *, time_limit: float | None = N
     temp = DEFAULT_TEMPERATURE if temperature is None else float(temperature)
     return solve_many([inst], objective, checkpoint=checkpoint, samples=k, seed=seed,
                       temperature=temp)[0]
+
+
+def solve_greedy_batch(instances: Sequence[Instance], objective: str, *,
+                       time_limit: float | None = None, seed: int = 0,
+                       checkpoint: str | Path | None = None,
+                       samples: int | None = None) -> list[Result]:
+    """The batch solve of ``policy`` (``bench/batched.py``): :func:`solve_greedy` of every
+    instance in one batched call, each plan the one it gives alone; ``time_s`` = the call's
+    wall time (model loading and checks included) shared out."""
+    t0 = time.perf_counter()
+    out = solve_many(instances, objective, checkpoint=checkpoint, seed=seed)
+    return _share_time(out, t0)
+
+
+def solve_sample_batch(instances: Sequence[Instance], objective: str, *,
+                       time_limit: float | None = None, seed: int = 0,
+                       checkpoint: str | Path | None = None, samples: int | None = None,
+                       temperature: float | None = None) -> list[Result]:
+    """The batch solve of ``policy-sample`` (see :func:`solve_greedy_batch`)."""
+    t0 = time.perf_counter()
+    k = DEFAULT_SAMPLES if samples is None else int(samples)
+    temp = DEFAULT_TEMPERATURE if temperature is None else float(temperature)
+    out = solve_many(instances, objective, checkpoint=checkpoint, samples=k, seed=seed,
+                     temperature=temp)
+    return _share_time(out, t0)
+
+
+def _share_time(results: list[Result], t0: float) -> list[Result]:
+    share = (time.perf_counter() - t0) / max(1, len(results))
+    for r in results:
+        r.time_s = share
+    return results
+
+
+solve_greedy.solve_batch = solve_greedy_batch  # type: ignore[attr-defined]
+solve_sample.solve_batch = solve_sample_batch  # type: ignore[attr-defined]

@@ -137,11 +137,11 @@ class MixedAttention(nn.Module):
             return (a * c).sum(-1)
         # <a0_n, Wz2 z_nm>: batch over (b, n): (H, e) @ (e, M)
         p = torch.einsum("bhnd,hde->bnhe", a0, self.wz2)
-        s = s + (p @ z.transpose(2, 3)).transpose(1, 2)
+        s = s.add_((p @ z.transpose(2, 3)).transpose(1, 2))  # in place: s is a fresh product
         # <Wz1 z_nm, c0_m>: batch over (b, m): (N, e) @ (e, H)
         q = torch.einsum("bhmd,hde->bmeh", c0, self.wz1)
-        s = s + (z.transpose(1, 2) @ q).permute(0, 3, 2, 1)
-        return s + (self.edge_bias(z) if bias is None else bias)
+        s = s.add_((z.transpose(1, 2) @ q).permute(0, 3, 2, 1))
+        return s.add_(self.edge_bias(z) if bias is None else bias)
 
     def attend(self, src: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
                tgt: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
@@ -173,9 +173,12 @@ class Layer(nn.Module):
                 tt_bias: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         att = self.att
         pt, pa = att.project(ht), att.project(ha)
-        dt = att.wo(att.attend(pt, pt, z_tt, tmask, tt_bias) + att.attend(pa, pt, z_at, amask))
+        at_bias = att.edge_bias(z_at) if att.mode == "regrouped" else None  # once for both
+        dt = att.wo(att.attend(pt, pt, z_tt, tmask, tt_bias)
+                    + att.attend(pa, pt, z_at, amask, at_bias))
         da = att.wo(att.attend(pa, pa, None, amask)
-                    + att.attend(pt, pa, z_at.transpose(1, 2), tmask))
+                    + att.attend(pt, pa, z_at.transpose(1, 2), tmask,
+                                 None if at_bias is None else at_bias.transpose(2, 3)))
         ht = ht + self.alpha1 * dt
         ha = ha + self.alpha1 * da
         ht = ht + self.alpha2 * self.ff(ht)
@@ -240,7 +243,7 @@ class PolicyNet(nn.Module):
         z = self.tt_in(tt_static)
         if self.cfg.attention != "regrouped":
             return z, [None] * len(self.layers)
-        return z, [layer.att.edge_bias(z) for layer in self.layers]
+        return z, [layer.att.edge_bias(z).contiguous() for layer in self.layers]
 
     def encode(self, obs, tt_static: torch.Tensor, inst_of: torch.Tensor,
                generator: torch.Generator | None = None,
@@ -262,16 +265,24 @@ class PolicyNet(nn.Module):
         tx = torch.gather(obs.task_x, 1, g)
         atx = torch.gather(obs.at_x, 2, idx[:, None, :, None].expand(
             -1, obs.at_x.shape[1], -1, obs.at_x.shape[3]))
-        i0, i1, i2 = inst_of[:, None, None], idx[:, :, None], idx[:, None, :]
         if cache is None:
+            i0, i1, i2 = inst_of[:, None, None], idx[:, :, None], idx[:, None, :]
             ttx, tc = tt_static[i0, i1, i2], None
         else:
+            # gathers through one linear index (index_select): ~3x faster than advanced
+            # indexing with broadcast index tensors on the (instances, T, T) caches
             z, biases = cache
             ttx = None
-            hh = torch.arange(self.cfg.heads, device=idx.device)
-            j0, j1 = inst_of[:, None, None, None], hh[None, :, None, None]
-            j2, j3 = idx[:, None, :, None], idx[:, None, None, :]
-            tc = (z[i0, i1, i2], [None if b is None else b[j0, j1, j2, j3] for b in biases])
+            Ti = z.shape[1]
+            lin = (inst_of[:, None, None] * Ti + idx[:, :, None]) * Ti + idx[:, None, :]
+            zc = z.reshape(-1, z.shape[3]).index_select(0, lin.view(-1)).view(B, n, n, -1)
+            H = self.cfg.heads
+            hh = torch.arange(H, device=idx.device)[None, :, None, None]
+            lb = ((inst_of[:, None, None, None] * H + hh) * Ti + idx[:, None, :, None]) * Ti \
+                + idx[:, None, None, :]
+            lb = lb.view(-1)
+            tc = (zc, [None if b is None else b.reshape(-1).index_select(0, lb).view(B, H, n, n)
+                       for b in biases])
         if ids is not None:
             ids = (torch.gather(ids[0], 1, idx), ids[1])
         ht_c, ha = self.backbone(tx, obs.agent_x, atx, ttx, keep, obs.agent_mask, generator, tc,

@@ -146,3 +146,32 @@ def test_plans_do_not_depend_on_the_batch(objective: str) -> None:
     # the seed is an input: another seed changes the random ids, hence (here) some sample
     other = solve_many(insts, objective, samples=3, seed=8)
     assert _seqs(other) != _seqs(solve_many(insts, objective, samples=3, seed=7))
+
+
+def test_bench_runner_batches_policy_jobs(tmp_path) -> None:
+    """``matap bench``'s runner sends the policy jobs of one method and objective through one
+    batched call: the same plans and values as one job at a time, every time a share of the
+    batch, rows for the other methods as before, and a rerun skips them all."""
+    from bench.batched import split_batched
+    from bench.runner import Job, Runner, run_job
+
+    insts = {f"i{k}": generate(n, seed=70 + k) for k, n in enumerate((4, 9, 6, 12))}
+    jobs = [Job(name, m, "cmax") for name in insts for m in ("policy", "spt")]
+    jobs += [Job(name, "policy-sample", "csum", options=(("samples", 2),)) for name in insts]
+    groups, rest = split_batched(jobs)
+    assert [len(g) for g in groups] == [4, 4] and [j.method for j in rest] == ["spt"] * 4
+    rows = Runner(tmp_path / "b", progress=False).run(jobs, insts)
+    assert len(rows) == len(jobs)
+    by = {(r["instance"], r["method"], r["objective"]): r for r in rows}
+    for j in jobs:
+        alone, plan = run_job(j, insts[j.instance])
+        r = by[j.key]
+        assert r["status"] == "feasible" and float(r["value"]) == pytest.approx(alone["value"])
+        doc = json.loads((tmp_path / "b" / "plans" / f"{j.instance}.{j.method}.{j.objective}"
+                          ".json").read_text())
+        assert doc["sequences"] == plan["sequences"]  # the same plan, task by task
+    for m in ("policy", "policy-sample"):  # the batch's time shared out: equal shares
+        assert len({by[(n, m, o)]["time_s"] for n in insts for o in ("cmax", "csum")
+                    if (n, m, o) in by}) == 1
+    again = Runner(tmp_path / "b", progress=False)
+    assert len(again.done) == len(jobs)
