@@ -144,7 +144,19 @@ def test_single_linked_skill_is_trivially_safe():
 
 
 def test_e5_sweep_subset():
-    """60 instances of the E5 sweep: dead ends only with >= 2 linked skills, safe mode exact."""
+    """8 instances of the E5 sweep (seeds 19..26: two with dead ends, none of the slow ones):
+    dead ends only with >= 2 linked skills, safe mode exact."""
+    summary = run(8, start=19, verbose=False)
+    assert summary["safe_mode_mismatches"] == 0
+    for k, b in summary["by_linked_skills"].items():
+        if int(k) <= 1:
+            assert b["with_dead_ends"] == 0
+    assert summary["instances_with_dead_ends"] >= 1  # E5 is false
+
+
+@pytest.mark.slow
+def test_e5_sweep_first_60():
+    """The first 60 instances of the E5 sweep (about 40 s, 3 seeds take most of it)."""
     summary = run(60, verbose=False)
     assert summary["safe_mode_mismatches"] == 0
     for k, b in summary["by_linked_skills"].items():
