@@ -159,8 +159,8 @@ def load_arrivals(path: str | Path, inst: Instance) -> tuple[Arrival, ...]:
     try:
         doc = json.loads(Path(path).read_text())
     except (OSError, json.JSONDecodeError) as e:
-        raise MatapInputError(f"--arrivals: cannot read {str(path)!r} as JSON ({e})") from None
-    return parse_arrivals(doc, inst, "--arrivals")
+        raise MatapInputError(f"arrivals: cannot read {str(path)!r} as JSON ({e})") from None
+    return parse_arrivals(doc, inst, "arrivals")
 
 
 def release_times(inst: Instance, arrivals: Sequence[Arrival]) -> np.ndarray:

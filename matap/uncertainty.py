@@ -70,7 +70,7 @@ def spread(variance: str | Spread) -> Spread:
     if isinstance(variance, Spread):
         return variance
     if variance not in VARIANCE:
-        raise MatapInputError(f'--variance: must be "low" or "high", got "{variance}"')
+        raise MatapInputError(f'variance: must be "low" or "high", got "{variance}"')
     return VARIANCE[variance]
 
 

@@ -69,7 +69,7 @@ def test_deterministic_per_seed(est):
 
 
 def test_unknown_variance(est):
-    with pytest.raises(MatapInputError, match='--variance: must be "low" or "high"'):
+    with pytest.raises(MatapInputError, match='variance: must be "low" or "high"'):
         realize(est, "medium", 0)
 
 
