@@ -17,7 +17,7 @@ RULES = ["fcfs", "spt", "lpt", "greedy", "ls"]
 #: the three readings of the paper's rules (heuristics/rules.py, docs/heuristics.md)
 READINGS = ["fcfs", "spt", "lpt", "fcfs-append", "spt-append", "lpt-append",
             "fcfs-nd", "spt-nd", "lpt-nd"]
-TABLE1_LS_ITERATIONS = 300  # ls budget in table1: iterations (deterministic), ~0.3 s at 40 tickets
+TABLE1_LS_ITERATIONS = 100  # ls budget in table1: iterations (deterministic), ~0.1-0.3 s at 40 tickets
 EXACT = ["enum", "cpsat", "mip", "mip-highs"]
 
 
