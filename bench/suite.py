@@ -5,7 +5,10 @@ A JSON config has the shape::
     {"name": "mine", "parts": [
         {"label": "my set", "instances": "path/to/dir",            # or:
          "generate": {"tickets": 10, "agents": "DR=2,HW=2,WR=1,WS=1", "count": 5, "seed": 0},
-         "methods": ["fcfs", "cpsat"], "objectives": ["cmax"], "time_limit": 10}]}
+         "methods": ["fcfs", "ls"], "objectives": ["cmax"], "time_limit": 10,
+         "options": {"ls": {"iterations": 2000}}}]}
+
+Every key, method, objective and option is checked before anything runs (one line naming it).
 """
 
 from __future__ import annotations

@@ -492,3 +492,19 @@ def test_csv_floats_carry_no_binary_noise(tmp_path: Path):
     with ResultStore(tmp_path, ["k", "v"], ["k"]) as st:
         st.add({"k": "a", "v": 773.6300000000002})
     assert _csv_rows(tmp_path / "results.csv")[0]["v"] == "773.63"
+
+
+def test_bench_config_options_give_iteration_mode_rows(insts: Path, tmp_path: Path):
+    _write(tmp_path / "cfg.json", {"name": "it", "parts": [
+        {"label": "p", "instances": str(insts), "methods": ["fcfs", "ls"], "objectives": ["cmax"],
+         "time_limit": 1e-6, "options": {"ls": {"iterations": 100}}}]})
+    r = matap("bench", "cfg.json", "--out", "b", "--no-progress", "--no-gantt", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = {(x["instance"], x["method"]): x for x in _csv_rows(tmp_path / "b" / "results.csv")}
+    assert {rows[k]["mode"] for k in rows if k[1] == "ls"} == {"iterations"}
+    assert {json.loads(rows[k]["options"])["iterations"] for k in rows if k[1] == "ls"} == {100}
+    _write(tmp_path / "bad.json", {"parts": [
+        {"label": "p", "instances": str(insts), "methods": ["fcfs"],
+         "options": {"fcfs": {"iterations": 5}}}]})
+    assert_one_line_error(matap("bench", "bad.json", "--out", "c", "--no-progress", cwd=tmp_path),
+                          "iterations")
