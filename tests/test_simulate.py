@@ -229,6 +229,11 @@ def test_plan_once_predictions_are_the_plan(dc8):
         assert c.predicted == pytest.approx(pred[c.task])
     # plan once: each agent does exactly its planned sequence
     assert [list(map(int, s)) for s in plan.sequences] == r.sequences
+    # ... and, with no re-plan, the executed times are eq. (1) on the true times, exactly
+    on_true = evaluate(true, plan)
+    np.testing.assert_allclose(r.start, on_true.start, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(r.end, on_true.end, rtol=0, atol=1e-9)
+    assert r.realized == pytest.approx(on_true.objective("csum"), rel=1e-12)
 
 
 # ---------------------------------------------------------------------------- turned back
