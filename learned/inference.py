@@ -51,20 +51,20 @@ def get_model(checkpoint: str | Path | None, objective: str, device: str = "cpu"
     key = (str(path.resolve()), str(device))
     if key not in _MODELS:
         if not path.is_file():
-            raise MatapInputError(f"--checkpoint: no such file {str(path)!r}")
+            raise MatapInputError(f"checkpoint: no such file {str(path)!r}")
         try:
             model, ck = load_model(path, device)
         except MatapInputError:
             raise
         except Exception as e:  # noqa: BLE001 - any unreadable file is a user error here
             msg = " ".join(str(e).split())[:200]
-            raise MatapInputError(f"--checkpoint: not a policy checkpoint {str(path)!r} "
+            raise MatapInputError(f"checkpoint: not a policy checkpoint {str(path)!r} "
                                   f"({type(e).__name__}: {msg})") from None
         model.objective = ck.get("objective")
         _MODELS[key] = model
     model = _MODELS[key]
     if model.objective is not None and model.objective != objective:
-        raise MatapInputError(f"--checkpoint: {str(path)!r} was trained for objective "
+        raise MatapInputError(f"checkpoint: {str(path)!r} was trained for objective "
                               f"{model.objective}, not {objective}")
     return model
 
@@ -108,7 +108,7 @@ def _solve_many(instances: Sequence[Instance], objective: str,
     """:func:`solve_many` without the thread setting."""
     check_objective(objective)
     if samples is not None and samples < 1:
-        raise MatapInputError(f"--samples: must be >= 1, got {samples}")
+        raise MatapInputError(f"samples: must be >= 1, got {samples}")
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
     model = get_model(checkpoint, objective, dev)
     S = model.cfg.n_skills

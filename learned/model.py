@@ -82,7 +82,7 @@ def make_config(name: str, **overrides) -> ModelConfig:
     if name not in CONFIGS:
         from matap.errors import MatapInputError
 
-        raise MatapInputError(f"--model: unknown configuration {name!r} (known: "
+        raise MatapInputError(f"model: unknown configuration {name!r} (known: "
                               f"{', '.join(CONFIGS)})")
     kw = dict(CONFIGS[name])
     kw.update({k: v for k, v in overrides.items() if v is not None})

@@ -313,7 +313,7 @@ def load_model(path: str | Path, device: str = "cpu") -> tuple[PolicyNet, dict]:
     if layout != feature_layout(S):
         from matap.errors import MatapInputError
 
-        raise MatapInputError(f"--checkpoint: {str(path)!r} was trained on feature layout "
+        raise MatapInputError(f"checkpoint: {str(path)!r} was trained on feature layout "
                               f"{layout!r}, this version uses {feature_layout(S)!r}")
     model = PolicyNet(ModelConfig(**ck["model_config"])).to(device)
     model.load_state_dict(ck["state_dict"])
@@ -355,7 +355,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         if init_model.cfg.to_dict() != mcfg.to_dict():
             from matap.errors import MatapInputError
 
-            raise MatapInputError(f"--init: {cfg.init!r} has model configuration "
+            raise MatapInputError(f"init: {cfg.init!r} has model configuration "
                                   f"{init_model.cfg.to_dict()}, this run {mcfg.to_dict()}")
         model.load_state_dict(init_model.state_dict())
         log(f"initialised from {cfg.init}")

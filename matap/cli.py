@@ -88,8 +88,10 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         return int(args._run(args) or 0)
     except MatapInputError as e:
-        msg = str(e).replace("\n", " ")
-        sys.stderr.write(f"{command}: error: {msg}\n")
+        from .commands._flags import command_flags, name_flag  # the key named as its flag
+
+        flags = command_flags(parser, getattr(args, "command", None)) if "args" in locals() else ()
+        sys.stderr.write(f"{command}: error: {name_flag(e, flags)}\n")
         return 2
     except KeyboardInterrupt as e:
         return _interrupted(command, e)

@@ -200,3 +200,22 @@ def test_cli_unknown_option_names_the_flag(tmp_path, capsys):
     assert main(["solve", str(path), "--method", "fcfs", "--objective", "cmax", "--workers", "2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--workers" in err[0] and "fcfs" in err[0]
+
+
+def test_library_keys_become_flags_only_on_the_command_line(tmp_path, capsys):
+    """The library names the key (``variance: ...``); ``matap`` shows the flag; a file's own
+    key (a FormatError) is never renamed."""
+    from matap.cli import main
+    from matap.commands._flags import name_flag
+    from matap.errors import FormatError
+    from matap.uncertainty import spread
+
+    with pytest.raises(MatapInputError, match=r"^variance: "):
+        spread("mid")
+    path = tiny().build().save(tmp_path / "tiny.json")
+    assert main(["simulate", str(path), "--method", "fcfs", "--objective", "cmax",
+                 "--variance", "mid"]) == 2
+    assert capsys.readouterr().err.strip().endswith('--variance: must be "low" or "high", got "mid"')
+    assert name_flag(FormatError("instance", "bad"), {"--instance"}) == "instance: bad"
+    assert name_flag(MatapInputError("time_limit: bad"), {"--time-limit"}) == "--time-limit: bad"
+    assert name_flag(MatapInputError("seedling: x"), {"--seed"}) == "seedling: x"

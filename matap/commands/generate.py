@@ -61,11 +61,9 @@ def run(args) -> int:
     if args.mix is not None:
         params = params.replace(mix=parse_mix(args.mix))
     if args.variance is not None:
-        from matap.commands._flags import flag
         from matap.uncertainty import realize, spread
 
-        with flag("variance", "--variance"):
-            spread(args.variance)  # bad level: exit 2 before writing anything
+        spread(args.variance)  # bad level: exit 2 before writing anything
     out = Path(args.out)
     if args.count is None:
         if out.is_dir():

@@ -56,7 +56,6 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from matap import methods
     from matap.commands._common import emit_json, seed_arg, time_limit_arg
-    from matap.commands._flags import flag
     from matap.commands._methods import check_method
     from matap.errors import MatapInputError
     from matap.instance import Instance
@@ -73,8 +72,7 @@ def run(args) -> int:
             check_output_path(out)  # before the run: a bad path wastes no time
     check_method(args.method, {})  # unknown method: exit 2 before reading anything
     if args.truth is None:
-        with flag("variance", "--variance"):
-            spread(args.variance)
+        spread(args.variance)
     if args.replan_threshold is not None and not args.replan_threshold >= 0:
         raise MatapInputError(f"--replan-threshold: must be >= 0, got {args.replan_threshold}")
     threshold = None if args.plan_once else (
@@ -94,8 +92,7 @@ def run(args) -> int:
     else:
         true = realize(est, args.variance, args.seed)
         variance = args.variance
-    with flag("arrivals", "--arrivals"):
-        arrivals = load_arrivals(args.arrivals, est) if args.arrivals else ()
+    arrivals = load_arrivals(args.arrivals, est) if args.arrivals else ()
     opts = {}
     if args.checkpoint:
         opts["checkpoint"] = args.checkpoint
