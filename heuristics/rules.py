@@ -259,26 +259,24 @@ def decode_nondelay(state: State, order: Sequence[int] | np.ndarray, choice: str
     of_skill = inst.agents_of_skill
     req = [inst.required[:, s] for s in range(S)]
 
-    def skill_min(s: int) -> np.ndarray:
+    def skill_row(s: int) -> np.ndarray:
+        """Earliest start of every task on skill s (0 where s is not required)."""
         ag = of_skill[s]
         fa = ag[state.bound[ag] < 0]
-        return state.avail[fa].min(axis=0) if len(fa) else np.full(T, np.inf)
+        m = state.avail[fa].min(axis=0) if len(fa) else np.full(T, np.inf)
+        b = state.bound_at[s]
+        forced = b >= 0
+        if forced.any():
+            m = np.where(forced, state.avail[np.maximum(b, 0), cols], m)
+        return np.where(req[s], m, 0.0)
 
-    mins = [skill_min(s) for s in range(S)]
+    E = np.stack([skill_row(s) for s in range(S)]) if S else np.zeros((0, T))
     deviations = 0
     while not state.done:
         valid = state.valid_tasks()
         if not valid.any():
             raise DeadEnd(f"{state.n_remaining} tasks left and no valid action")
-        est = np.zeros(T)
-        for s in range(S):
-            m = mins[s]
-            b = state.bound_at[s]
-            forced = b >= 0
-            if forced.any():
-                m = np.where(forced, state.avail[np.maximum(b, 0), cols], m)
-            np.maximum(est, np.where(req[s], m, 0.0), out=est)
-        est[~valid] = np.inf
+        est = np.where(valid, E.max(axis=0), np.inf)
         cand = np.flatnonzero(est <= est.min() + _TIE)
         t = int(cand[np.argmin(rank[cand])]) if len(cand) > 1 else int(cand[0])
         first = order[np.argmax(state.remaining[order])]
@@ -296,7 +294,7 @@ def decode_nondelay(state: State, order: Sequence[int] | np.ndarray, choice: str
             agents.append(int(fa[k]))
         state.step(t, agents, check=False)
         for s in inst.task_skills[t].tolist():
-            mins[s] = skill_min(s)
+            E[s] = skill_row(s)
     return deviations
 
 
