@@ -119,5 +119,9 @@ def test_untrained_policy_builds_feasible_plans(greedy: bool) -> None:
         sch = evaluate(insts[b // 2], p)
         assert sch.feasible
         assert sch.csum == pytest.approx(vals[b])
-    if greedy:  # greedy rows of the same instance are identical up to random ids
-        assert np.isfinite(vals).all()
+    # the rows of one instance differ (random ids per row), but a run is reproducible: the same
+    # seed gives the same rows, greedy or sampled
+    again = construct(m, insts, repeat=2, greedy=greedy, seed=0)
+    np.testing.assert_array_equal(again.objective("csum").numpy(), vals)
+    assert [[list(map(int, s)) for s in p.sequences] for p in again.plans()] == \
+        [[list(map(int, s)) for s in p.sequences] for p in plans]
