@@ -53,6 +53,7 @@ from . import _common as C
 from ._common import START, STOP
 
 PRESOLVE_MAX_ARCS = 10_000
+FLOW_MAX_ARCS = 20_000  # csum flow rows (one integer variable per arc) up to this many arcs
 
 
 def choose_scale(td: C.TimeData, horizon: float, *, max_digits: int = 3,
@@ -92,17 +93,19 @@ class CpModel:
     scale: int
     exact: bool
     const: float
+    flows: list[dict[tuple[int, int], Any]] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
 
 
 def build(inst: Instance, objective: str, *, hint: Plan | None = None,
           ub_plan: Plan | None = None, symmetry: bool = True, no_overlap: bool = True,
           cumulative: bool = True, max_digits: int = 3,
-          arcs: C.ArcStructure | None = None) -> CpModel:
+          arcs: C.ArcStructure | None = None, flow: bool | None = None) -> CpModel:
     """Build the CP-SAT model; ``ub_plan`` bounds the windows (every plan at least as good
     stays a solution), ``hint`` is given to the solver as a starting solution. ``arcs``
     replaces the instance's arc structure (``lns`` passes a restricted one: the model then
-    ranges over the plans using only those arcs).
+    ranges over the plans using only those arcs). ``flow`` adds the flow rows of
+    :func:`_flow_rows` (default: for csum up to :data:`FLOW_MAX_ARCS` arcs).
 
     Raises :class:`matap.mdp.InfeasibleInstance` when the arc structure leaves some task with
     no agent able to reach it.
@@ -250,6 +253,12 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
 
                 m.Add(first_index(a) <= first_index(b))
                 n_sym += 1
+    flows: list[dict[tuple[int, int], Any]] = [{} for _ in range(A)]
+    n_arcs = sum(len(x) for x in xs)
+    if flow is None:
+        flow = objective == "csum" and n_arcs <= FLOW_MAX_ARCS
+    if flow and objective == "csum":
+        flows = _flow_rows(m, inst, ti, dur, start, pres, xs)
     # redundant constraints: at most |A_s| tasks of skill s at a time; per-skill load bounds
     loads = C.skill_loads(inst, arcs, ti, es)
     lb_cmax = 0.0
@@ -294,10 +303,10 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
     else:
         obj = sum(start) + int(dur.sum()) + int(const)
         m.Minimize(obj)
-    cpm = CpModel(m, xs, start, obj, scale, exact, const,
+    cpm = CpModel(m, xs, start, obj, scale, exact, const, flows,
                   {"scale": scale, "exact_scaling": exact, "arcs": int(sum(len(x) for x in xs)),
                    "time_rows": n_time, "zero_arcs": n_zero, "symmetry_rows": n_sym,
-                   "upper_bound_scaled": ub})
+                   "upper_bound_scaled": ub, "flow_rows": bool(flow and objective == "csum")})
     lb_static = float((es + dur).sum()) + const
     if objective == "csum":
         for ld in loads:
@@ -312,6 +321,57 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
         _hint(cpm, inst, C.canonical_plan(inst, hint) if symmetry else hint, ti, pres, rank,
               objective, sizes)
     return cpm
+
+
+def _flow_rows(m: cp_model.CpModel, inst: Instance, ti: C.TimeData, dur: np.ndarray, start,
+               pres, xs) -> list[dict[tuple[int, int], Any]]:
+    """Flow rows for csum (the single-commodity flow of the traveling repairman LPs).
+
+    f_auv counts the tasks agent a does from v on when it goes u -> v (0 when it does not):
+    f_auv <= n_a x_auv, f_auv >= x_auv, and at each task v, inflow - outflow = [a does v].
+    Along a's path every task ends no earlier than ready_a plus the lengths (transfer plus
+    duration) of the arcs before it, so per skill s the sum of z over its tasks is at least
+    sum over a in A_s of (ready_a n_a + sum over arcs of length_auv f_auv). The rows are
+    valid for every plan and tighten the linear relaxation that CP-SAT's bound relies on.
+    """
+    A = inst.n_agents
+    flows: list[dict[tuple[int, int], Any]] = [{} for _ in range(A)]
+    rhs: dict[int, list] = {}
+    for a in range(A):
+        if not xs[a]:
+            continue
+        n = len(pres[a])
+        aid = inst.agent_ids[a]
+        fa: dict[tuple[int, int], Any] = {}
+        terms = []
+        for (u, v), lit in xs[a].items():
+            if v < 0:
+                continue
+            f = m.NewIntVar(0, n, f"f_{aid}_{u}_{v}")
+            m.Add(f <= n * lit)
+            m.Add(f >= lit)
+            fa[(u, v)] = f
+            d = int(ti.init[a, v]) if u == START else int(ti.trans[a][u, v])
+            if d + int(dur[v]):
+                terms.append((d + int(dur[v])) * f)
+        inflow: dict[int, list] = {}
+        outflow: dict[int, list] = {}
+        for (u, v), f in fa.items():
+            inflow.setdefault(v, []).append(f)
+            if u >= 0:
+                outflow.setdefault(u, []).append(f)
+        for v, p in pres[a].items():
+            m.Add(sum(inflow.get(v, [])) - sum(outflow.get(v, [])) == p)
+        ready = int(ti.ready[a])
+        if ready:
+            terms.extend(ready * p for p in pres[a].values())
+        rhs.setdefault(int(inst.agent_skill[a]), []).extend(terms)
+        flows[a] = fa
+    for s_, terms in rhs.items():
+        tasks = np.flatnonzero(inst.required[:, s_]).tolist()
+        if terms:
+            m.Add(sum(start[v] for v in tasks) + int(dur[tasks].sum()) >= sum(terms))
+    return flows
 
 
 def _block_interval(m: cp_model.CpModel, blk: list[int], start, dur: np.ndarray,
@@ -350,6 +410,14 @@ def _hint(cpm: CpModel, inst: Instance, plan: Plan, ti: C.TimeData, pres, rank,
             m.AddHint(lit, (a, u, v) in used)
     for v in range(inst.n_tasks):
         m.AddHint(cpm.start[v], int(round(times[0][v])))
+    for a, fa in enumerate(cpm.flows):
+        if not fa:
+            continue
+        seq = plan.sequences[a].tolist()
+        left = {v: len(seq) - k for k, v in enumerate(seq)}
+        path = set(zip([START] + seq, seq, strict=False))
+        for (u, v), f in fa.items():
+            m.AddHint(f, left[v] if (u, v) in path else 0)
     if rank is not None:
         pos = {v: k for k, v in enumerate(order)}
         for v in range(inst.n_tasks):

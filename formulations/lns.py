@@ -1,6 +1,6 @@
 """``lns``: large-neighbourhood search with CP-SAT as the repair step (anytime).
 
-Start from a plan (``hint``: any registered method, default the best fast method), then
+Start from a plan (``hint``: any registered method, default ``ls`` with a fifth of the time), then
 repeatedly
 
 1. choose a *window*: a set of precedence components (the tickets of a data-center instance,
@@ -65,13 +65,15 @@ def components(inst: Instance) -> list[np.ndarray]:
     return [np.asarray(sorted(g), dtype=np.int64) for g in groups.values()]
 
 
-def restricted_arcs(inst: Instance, full: C.ArcStructure, plan: Plan,
-                    free: np.ndarray) -> C.ArcStructure:
+def restricted_arcs(inst: Instance, full: C.ArcStructure, plan: Plan, free: np.ndarray,
+                    near: np.ndarray | None = None) -> C.ArcStructure:
     """The arcs of the neighbourhood of ``plan`` where the tasks with ``free[t]`` may move.
 
     Every kept task stays with its agent; between two consecutive kept tasks of an agent only
     the incumbent arc or a detour through free tasks remains (the order constraints added by
-    :func:`_keep_order` forbid reordering); free tasks keep all their arcs of ``full``.
+    :func:`_keep_order` forbid reordering); free tasks keep their arcs of ``full`` to each other
+    and to the kept tasks with ``near[t]`` (all kept tasks when ``near`` is None), and may
+    start or end an agent's path where its first or last kept task is near (or it has none).
     The incumbent itself uses only these arcs.
     """
     tasks, first, arcs, last = [], [], [], []
@@ -80,6 +82,14 @@ def restricted_arcs(inst: Instance, full: C.ArcStructure, plan: Plan,
         kept = [v for v in seq if not free[v]]
         kset = set(kept)
         red = dict(zip(kept, kept[1:], strict=False))
+        if near is None:
+            nr = kset
+        else:
+            nr = {v for v in kept if near[v]}
+        # a free task may open (close) the path when no kept task precedes (follows) the
+        # window on this agent
+        open_ok = not kept or kept[0] in nr
+        close_ok = not kept or kept[-1] in nr
 
         def ok(v: int, kset=kset) -> bool:
             return bool(free[v]) or v in kset
@@ -90,19 +100,69 @@ def restricted_arcs(inst: Instance, full: C.ArcStructure, plan: Plan,
             if v == STOP:
                 if not kept:
                     fa.append(v)
-            elif free[v] or (kept and v == kept[0]):
+            elif (free[v] and open_ok) or (kept and v == kept[0]):
                 fa.append(v)
         first.append(fa)
         ar = []
         for u, v in full.arcs[a]:
             if not (ok(u) and ok(v)):
                 continue
-            if u in kset and v in kset and red.get(u) != v:
+            if u in kset and v in kset:
+                if red.get(u) != v:
+                    continue
+            elif u in kset and u not in nr or v in kset and v not in nr:
                 continue
             ar.append((u, v))
         arcs.append(ar)
-        last.append([u for u in full.last[a] if free[u] or (kept and u == kept[-1])])
+        last.append([u for u in full.last[a] if (free[u] and close_ok) or (kept and u == kept[-1])])
     return C.ArcStructure(tasks, first, arcs, last, full.fixed, full.before, full.order)
+
+
+def near_spans(plan: Plan, free: np.ndarray, y: np.ndarray, z: np.ndarray,
+               gap_factor: float = 0.0) -> np.ndarray:
+    """:func:`near_window` for each cluster of the free tasks in time (free tasks whose
+    incumbent intervals are separated by kept work form separate windows)."""
+    idx = np.flatnonzero(free)
+    order = idx[np.argsort(y[idx], kind="stable")]
+    near = np.zeros(len(free), dtype=bool)
+    group = [int(order[0])]
+    end = float(z[order[0]])
+    groups = []
+    for t in order[1:].tolist():
+        busy_between = ((y > end) & (z < y[t]) & ~free).any()
+        if busy_between:
+            groups.append(group)
+            group = [t]
+        else:
+            group.append(t)
+        end = max(end, float(z[t]))
+    groups.append(group)
+    for g in groups:
+        f = np.zeros(len(free), dtype=bool)
+        f[g] = True
+        near |= near_window(plan, f, y, z) & ~free
+    return near
+
+
+def near_window(plan: Plan, free: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Kept tasks whose incumbent interval meets the free tasks' time span, and on each agent
+    the kept task just before and just after that span (where a free task may be inserted)."""
+    lo, hi = float(y[free].min()), float(z[free].max())
+    near = (z >= lo) & (y <= hi) & ~free
+    for seq in plan.sequences:
+        kept = [v for v in seq.tolist() if not free[v]]
+        idx = [k for k, v in enumerate(kept) if near[v]]
+        if idx:
+            near[kept[max(idx[0] - 1, 0)]] = True
+            near[kept[min(idx[-1] + 1, len(kept) - 1)]] = True
+        else:  # the window lies between two kept tasks of this agent (or before/after all)
+            before = [v for v in kept if z[v] < lo]
+            after = [v for v in kept if y[v] > hi]
+            if before:
+                near[before[-1]] = True
+            if after:
+                near[after[0]] = True
+    return near
 
 
 def _keep_order(cpm: cpsat.CpModel, inst: Instance, plan: Plan, free: np.ndarray,
@@ -128,8 +188,19 @@ class _Windows:
         self.size = size  # target number of free tasks
 
     def draw(self, plan: Plan, y: np.ndarray) -> tuple[np.ndarray, str]:
+        """(free tasks, rule): about ``size`` free tasks, whole components."""
+        rule = str(self.rng.choice(["time", "time", "two", "two", "tickets", "agent"]))
+        if rule == "two":  # two time windows: tasks may move from one to the other
+            size = self.size
+            self.size = max(1, size // 2)
+            f1, _ = self._draw(plan, y, "time")
+            f2, _ = self._draw(plan, y, "time")
+            self.size = size
+            return f1 | f2, rule
+        return self._draw(plan, y, rule)
+
+    def _draw(self, plan: Plan, y: np.ndarray, rule: str) -> tuple[np.ndarray, str]:
         T = self.inst.n_tasks
-        rule = str(self.rng.choice(["time", "time", "tickets", "agent"]))
         if rule == "tickets":
             order = self.rng.permutation(len(self.comps))
         else:
@@ -163,7 +234,7 @@ class _Windows:
 
 
 def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
-          hint: str | Plan | None = None, window: int = 8, repair_time: float = 1.0,
+          hint: str | Plan | None = "ls", window: int = 8, repair_time: float = 1.0,
           workers: int = 1, max_digits: int = 3, iterations: int | None = None) -> Result:
     """Large-neighbourhood search (module docstring).
 
@@ -174,8 +245,8 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     seed
         Seeds the window choices and CP-SAT.
     hint
-        The start: a registered method's name (run with a fifth of the time), a plan, or None
-        (the best fast method).
+        The start: a registered method's name (run with a fifth of the time; default ``ls``),
+        a plan, or None (the best fast method).
     window
         Initial number of free tasks per repair (adapted during the search).
     repair_time
@@ -209,12 +280,13 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
             break
         if bound is not None and value <= bound + _EPS * max(1.0, abs(bound)):
             break
-        y = C.left_shift(inst, plan, td)[0]
+        y, z = C.left_shift(inst, plan, td)
         free, rule = win.draw(plan, y)
-        arcs = restricted_arcs(inst, full, plan, free)
+        near = None if rule == "tickets" else near_spans(plan, free, y, z)
+        arcs = restricted_arcs(inst, full, plan, free, near)
         try:
             cpm = cpsat.build(inst, objective, hint=plan, ub_plan=plan, symmetry=False,
-                              max_digits=max_digits, arcs=arcs)
+                              max_digits=max_digits, arcs=arcs, flow=False)
         except InfeasibleInstance:  # pragma: no cover - the incumbent lies in every window
             continue
         ti = cpsat.scaled_data(td, cpm.scale, cpm.exact)
