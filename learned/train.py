@@ -7,7 +7,13 @@ Phase 1, imitation. Training instances are drawn from :mod:`matap.datacenter` wi
 * ``rules``: the best of FCFS/SPT/LPT;
 * ``rules+ls``: the best rule polished by :func:`matap.heuristics.local_search.polish`;
 * ``ls``: :func:`matap.heuristics.local_search.solve` (starts from the best of the rules and
-  ``greedy``, then local search) with ``--teacher-time`` seconds per instance.
+  ``greedy``, then local search) with ``--teacher-time`` seconds per instance;
+* ``best+ls``: the best of every constructive method (:data:`CONSTRUCTIVE`: all readings of
+  FCFS/SPT/LPT and ``greedy``) polished by ``ls`` for ``--teacher-time`` seconds.
+
+Curriculum: ``tickets`` and ``agents`` may be lists; instance ``i`` of a set gets the shape
+``i mod len`` of their product (:func:`shape_of`), so one batch mixes sizes and agent counts
+(padded). Validation uses the first shape (the paper size when listed first).
 
 One gradient step takes a batch of instances, replays each teacher plan through the batched env
 to a random depth (each row its own), runs the backbone once and then decodes ``reencode``
@@ -54,7 +60,10 @@ from .rollout import construct
 TRAIN_SEED0 = 1_000_000
 SELF_SEED0 = 2_000_000
 VAL_SEED0 = 900_000
-TEACHERS = ("rule", "rules", "rules+ls", "ls")
+TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls")
+#: the constructive methods the ``best+ls`` teacher starts from (every reading of the rules)
+CONSTRUCTIVE = ("fcfs", "spt", "lpt", "fcfs-nd", "spt-nd", "lpt-nd", "fcfs-append",
+                "spt-append", "lpt-append", "greedy")
 
 
 @dataclass
@@ -64,8 +73,8 @@ class TrainConfig:
     objective: str = "csum"
     model: str = "cpu"
     model_overrides: dict = field(default_factory=dict)
-    tickets: int = 40
-    agents: dict = field(default_factory=lambda: {"DR": 8, "HW": 8, "WR": 3, "WS": 2})
+    tickets: int | list = 40  # a list: curriculum over sizes (shape_of)
+    agents: dict | list = field(default_factory=lambda: {"DR": 8, "HW": 8, "WR": 3, "WS": 2})
     teacher: str = "ls"
     teacher_time: float = 0.25
     instances: int = 400
@@ -116,6 +125,14 @@ def teacher_plan(inst: Instance, objective: str, teacher: str, time_limit: float
         from matap.heuristics.local_search import solve
 
         res = solve(inst, objective, time_limit=time_limit, seed=seed)
+    elif teacher == "best+ls":
+        from matap import methods
+        from matap.heuristics.local_search import polish
+
+        best = min((methods.solve(m, inst, objective) for m in CONSTRUCTIVE
+                    if m in methods.METHODS), key=lambda r: r.value)
+        plan = polish(inst, best.plan, objective, time_limit=time_limit, seed=seed)
+        return plan, evaluate(inst, plan).objective(objective)
     else:
         raise ValueError(f"unknown teacher {teacher!r} (known: {', '.join(TEACHERS)})")
     return res.plan, evaluate(inst, res.plan).objective(objective)
@@ -237,8 +254,24 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
 
 
 # ---------------------------------------------------------------------------------- helpers
-def make_instances(seeds, tickets: int, agents: dict) -> list[Instance]:
-    return [generate(tickets, agents=dict(agents), seed=int(s)) for s in seeds]
+def make_instances(seeds, tickets, agents) -> list[Instance]:
+    """Data-center instances of the given seeds; ``tickets`` / ``agents`` a value or a list
+    (curriculum: seed ``s`` gets shape ``s mod len`` of their product, :func:`shape_of`)."""
+    return [generate(t, agents=dict(a), seed=int(s))
+            for s in seeds for t, a in [shape_of(tickets, agents, int(s))]]
+
+
+def shapes(tickets, agents) -> list[tuple[int, dict]]:
+    """Every (tickets, agents) of a curriculum, the first one first."""
+    ts = list(tickets) if isinstance(tickets, (list, tuple)) else [tickets]
+    ags = list(agents) if isinstance(agents, (list, tuple)) else [agents]
+    return [(int(t), dict(a)) for t in ts for a in ags]
+
+
+def shape_of(tickets, agents, seed: int) -> tuple[int, dict]:
+    """The (tickets, agents) of the instance with ``seed`` in a curriculum."""
+    sh = shapes(tickets, agents)
+    return sh[seed % len(sh)]
 
 
 def evaluate_policy(model: PolicyNet, instances: list[Instance], objective: str,
@@ -394,7 +427,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
             inst_cache[seed] = make_instances([seed], cfg.tickets, cfg.agents)[0]
         return inst_cache[seed]
 
-    val_insts = make_instances([VAL_SEED0 + i for i in range(cfg.val)], cfg.tickets, cfg.agents)
+    t0_, a0_ = shapes(cfg.tickets, cfg.agents)[0]
+    val_insts = make_instances([VAL_SEED0 + i for i in range(cfg.val)], t0_, a0_)
     val_fcfs = np.array([fcfs_value(i, cfg.objective) for i in val_insts])
     log_path = out / "log.csv"
     if resume and log_path.exists():  # drop the rows of work lost after the last checkpoint

@@ -174,3 +174,24 @@ def test_checkpoint_for_another_objective_or_layout_is_rejected(tmp_path, capsys
     assert main(base + ["--checkpoint", str(tmp_path / "junk.pt")]) == 2
     err = capsys.readouterr().err
     assert "not a policy checkpoint" in err and err.count("\n") == 1
+
+
+def test_curriculum_shapes_and_best_ls_teacher() -> None:
+    """A curriculum mixes sizes and agent counts by seed; ``best+ls`` is no worse than every
+    constructive method it starts from (each solved independently through the registry)."""
+    from matap import methods
+    from matap.learned.train import CONSTRUCTIVE, make_instances, shape_of, teacher_plan
+
+    small = {"DR": 1, "HW": 1, "WR": 1, "WS": 1}
+    insts = make_instances(range(10, 16), [3, 5], [AG, small])
+    for s, inst in zip(range(10, 16), insts, strict=True):
+        t, ag = shape_of([3, 5], [AG, small], s)
+        ref = generate(t, agents=ag, seed=s)
+        assert inst.n_agents == sum(ag.values()) and inst.n_tasks == ref.n_tasks
+    assert {i.n_agents for i in insts} == {6, 4}
+    for inst in insts[:3]:
+        for obj in ("cmax", "csum"):
+            plan, val = teacher_plan(inst, obj, "best+ls", 0.05)
+            assert evaluate(inst, plan).objective(obj) == pytest.approx(val)
+            best = min(methods.solve(m, inst, obj).value for m in CONSTRUCTIVE)
+            assert val <= best + 1e-9

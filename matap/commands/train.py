@@ -17,9 +17,12 @@ def add_arguments(p) -> None:
     p.add_argument("--dim", type=int, default=None)
     p.add_argument("--heads", type=int, default=None)
     p.add_argument("--reencode", type=int, default=None, help="backbone every k steps")
-    p.add_argument("--tickets", type=int, default=40)
-    p.add_argument("--agents", default="DR=8,HW=8,WR=3,WS=2")
-    p.add_argument("--teacher", default="ls", help="rule, rules, rules+ls, ls (default ls)")
+    p.add_argument("--tickets", default="40",
+                   help="tickets per instance, or a comma list (curriculum; the first one validates)")
+    p.add_argument("--agents", default="DR=8,HW=8,WR=3,WS=2",
+                   help="agents per skill, or several separated by ';' (curriculum)")
+    p.add_argument("--teacher", default="ls",
+                   help="rule, rules, rules+ls, ls, best+ls (default ls)")
     p.add_argument("--teacher-time", type=float, default=0.25, help="seconds of ls per instance")
     p.add_argument("--instances", type=int, default=400, help="imitation instances")
     p.add_argument("--epochs", type=float, default=4.0)
@@ -56,9 +59,9 @@ def run(args) -> int:
     from matap.mdp import check_objective
 
     check_objective(args.objective)
-    if args.teacher not in ("rule", "rules", "rules+ls", "ls"):
+    if args.teacher not in ("rule", "rules", "rules+ls", "ls", "best+ls"):
         raise MatapInputError(
-            f"--teacher: must be rule, rules, rules+ls or ls, got {args.teacher!r}")
+            f"--teacher: must be rule, rules, rules+ls, ls or best+ls, got {args.teacher!r}")
     positive_float("--teacher-time", args.teacher_time)
     positive_float("--lr", args.lr)
     positive_float("--temperature", args.temperature)
@@ -68,9 +71,21 @@ def run(args) -> int:
             flag = "--" + name.replace("_", "-")
             raise MatapInputError(f"{flag}: must be >= 1, got {getattr(args, name)}")
     nonneg_int("--self-rounds", args.self_rounds)
-    tickets_arg("--tickets", args.tickets)
     seed_arg("--seed", args.seed)
-    agents = parse_agents(args.agents)
+    agent_list = [parse_agents(a) for a in str(args.agents).split(";") if a.strip()]
+    if not agent_list:
+        raise MatapInputError(f"--agents: empty, got {args.agents!r}")
+    try:
+        ticket_list = [int(t) for t in str(args.tickets).split(",") if t.strip()]
+    except ValueError:
+        raise MatapInputError(f"--tickets: must be integers separated by ',', "
+                              f"got {args.tickets!r}") from None
+    if not ticket_list:
+        raise MatapInputError(f"--tickets: empty, got {args.tickets!r}")
+    for t in ticket_list:
+        tickets_arg("--tickets", t)
+    tickets = ticket_list[0] if len(ticket_list) == 1 else ticket_list
+    agents = agent_list[0] if len(agent_list) == 1 else agent_list
     from pathlib import Path
 
     out = Path(args.out)
@@ -92,7 +107,7 @@ def run(args) -> int:
         raise MatapInputError(f"--device: must be cpu or cuda (when present), got {device!r}")
     cfg = TrainConfig(
         objective=args.objective, model=args.model, model_overrides=overrides,
-        tickets=args.tickets, agents=agents, teacher=args.teacher,
+        tickets=tickets, agents=agents, teacher=args.teacher,
         teacher_time=args.teacher_time, instances=args.instances, epochs=args.epochs,
         imitation_time=args.imitation_time, batch=args.batch, lr=args.lr,
         self_rounds=args.self_rounds, self_instances=args.self_instances, samples=args.samples,
