@@ -80,186 +80,44 @@ import heapq
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
+from .arrivals import Arrival, load_arrivals, parse_arrivals, release_times
 from .errors import MatapInputError
+from .execution import (
+    Completion,
+    Replan,
+    SimulationResult,
+    check_execution,
+    check_same_structure,
+    objective_of,
+)
 from .instance import Instance
 from .mdp import check_objective
 from .plan import Plan, evaluate
 
+__all__ = [  # the simulator, and what it returns and reads (re-exported for callers)
+    "Arrival",
+    "Completion",
+    "Replan",
+    "Simulation",
+    "SimulationResult",
+    "Solver",
+    "check_execution",
+    "check_same_structure",
+    "load_arrivals",
+    "objective_of",
+    "parse_arrivals",
+    "release_times",
+    "replan_instance",
+    "simulate",
+]
+
 EPS = 1e-9  # deviations within EPS count as none (floating noise)
 
 Solver = Callable[[Instance, str], Plan]
-
-
-# ---------------------------------------------------------------------------- arrivals
-@dataclass(frozen=True)
-class Arrival:
-    """Ticket ``ticket`` (a ``ticket`` label of the instance) becomes known at ``time``."""
-
-    time: float
-    ticket: str
-
-
-def parse_arrivals(doc: Any, inst: Instance, where: str = "arrivals") -> tuple[Arrival, ...]:
-    """Validate an arrivals document: a JSON list of ``{"time": t, "ticket": id}``.
-
-    Each ticket is a ``ticket`` label of ``inst``, listed at most once, released at a finite
-    time >= 0. Its tasks are held back until then; a precedence link or an agent's initial
-    ``next`` may not reach into a held ticket from outside it.
-
-    Raises
-    ------
-    MatapInputError
-        One line naming the entry at fault.
-    """
-    if not isinstance(doc, list):
-        raise MatapInputError(f"{where}: must be a list of {{\"time\": t, \"ticket\": id}}")
-    labels = {t for t in inst.tickets if t is not None}
-    seen: set[str] = set()
-    out = []
-    for k, e in enumerate(doc):
-        w = f"{where}[{k}]"
-        if not isinstance(e, dict) or set(e) - {"time", "ticket"} or "ticket" not in e \
-                or "time" not in e:
-            raise MatapInputError(f"{w}: must be an object with the keys time and ticket")
-        t, tk = e["time"], e["ticket"]
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
-            raise MatapInputError(f"{w}.time: must be a number >= 0, got {t!r}")
-        if not isinstance(tk, str) or tk not in labels:
-            raise MatapInputError(f"{w}.ticket: unknown ticket {tk!r}")
-        if tk in seen:
-            raise MatapInputError(f"{w}.ticket: ticket {tk!r} listed twice")
-        seen.add(tk)
-        out.append(Arrival(float(t), tk))
-    release = release_times(inst, out)
-    for s in range(inst.n_skills):
-        for u in np.flatnonzero(inst.succ[s] >= 0).tolist():
-            v = int(inst.succ[s, u])
-            if release[u] != release[v]:
-                raise MatapInputError(
-                    f"{where}: precedence {inst.task_ids[u]} -> {inst.task_ids[v]} joins tasks "
-                    "released at different times")
-    for a in np.flatnonzero(inst.next_task >= 0).tolist():
-        if release[inst.next_task[a]] > 0:
-            raise MatapInputError(
-                f"{where}: agent {inst.agent_ids[a]}'s initial next task "
-                f"{inst.task_ids[inst.next_task[a]]} is held back")
-    return tuple(out)
-
-
-def load_arrivals(path: str | Path, inst: Instance) -> tuple[Arrival, ...]:
-    """Read and validate an arrivals file (:func:`parse_arrivals`)."""
-    import json
-
-    try:
-        doc = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise MatapInputError(f"arrivals: cannot read {str(path)!r} as JSON ({e})") from None
-    return parse_arrivals(doc, inst, "arrivals")
-
-
-def release_times(inst: Instance, arrivals: Sequence[Arrival]) -> np.ndarray:
-    """(T,) release time of every task: its ticket's arrival time, 0 for the others."""
-    when = {a.ticket: a.time for a in arrivals}
-    tickets = inst.tickets or (None,) * inst.n_tasks
-    return np.asarray([when.get(t, 0.0) if t is not None else 0.0 for t in tickets], dtype=float)
-
-
-# ---------------------------------------------------------------------------- results
-@dataclass(frozen=True)
-class Completion:
-    """One task completion: when, what the plan in force predicted, and whether it re-planned."""
-
-    task: int
-    time: float
-    predicted: float
-    replan: bool
-
-    @property
-    def deviation(self) -> float:
-        return self.time - self.predicted
-
-
-@dataclass(frozen=True)
-class Replan:
-    """One re-plan: when, why (``"deviation"`` or ``"arrival"``), the re-planning instance's
-    size, how many moving or waiting agents the new plan turned back, and the solve time."""
-
-    time: float
-    reason: str
-    n_tasks: int
-    diverted: int
-    solve_s: float
-
-
-@dataclass
-class SimulationResult:
-    """Outcome of one simulated execution (times are absolute, in the instance's unit).
-
-    ``start``/``end``: executed times per task; ``sequences``: each agent's executed tasks in
-    order; ``decided_at[v]``: time of the (re-)plan under which task v started; ``planned``: the
-    first plan's objective on the estimates; ``realized``: the objective of the executed times
-    (initial tasks included, as in docs/formats.md).
-    """
-
-    method: str
-    objective: str
-    threshold: float | None
-    start: np.ndarray
-    end: np.ndarray
-    sequences: list[list[int]]
-    decided_at: np.ndarray
-    planned: float
-    realized: float
-    hindsight: float | None
-    completions: list[Completion]
-    replans: list[Replan]
-    solve_calls: int
-    solve_s: float
-    time_s: float
-    fallbacks: int = 0
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def n_replans(self) -> int:
-        return len(self.replans)
-
-    @property
-    def regret(self) -> float | None:
-        """100 (realized - hindsight) / hindsight, in percent (None without hindsight)."""
-        if self.hindsight is None or not self.hindsight:
-            return None
-        return 100.0 * (self.realized - self.hindsight) / self.hindsight
-
-    def plan(self, inst: Instance) -> Plan:
-        """The plan as executed, with ``meta.schedule = {task id: [start, end]}``."""
-        schedule = {inst.task_ids[v]: [float(self.start[v]), float(self.end[v])]
-                    for v in range(inst.n_tasks)}
-        return Plan.from_lists(self.sequences, {
-            "method": self.method, "objective": self.objective,
-            "simulation": self.summary(), "schedule": schedule,
-        })
-
-    def summary(self) -> dict[str, Any]:
-        """The JSON summary (``matap simulate --json``)."""
-        def r(x: float | None) -> float | None:
-            return None if x is None else round(float(x), 6)
-
-        return {
-            "method": self.method, "objective": self.objective,
-            "threshold": self.threshold, **self.meta,
-            "realized": r(self.realized), "hindsight": r(self.hindsight),
-            "regret": r(self.regret), "replans": self.n_replans,
-            "replans_arrival": sum(p.reason == "arrival" for p in self.replans),
-            "diverted": sum(p.diverted for p in self.replans),
-            "planned": r(self.planned), "solve_calls": self.solve_calls,
-            "solve_s": r(self.solve_s), "time_s": r(self.time_s), "fallbacks": self.fallbacks,
-        }
 
 
 # ---------------------------------------------------------------------------- helpers
@@ -267,24 +125,6 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a)
     a.setflags(write=False)
     return a
-
-
-def objective_of(inst: Instance, end: np.ndarray, objective: str) -> float:
-    """C_sum or C_max of completion times ``end`` (initial tasks included, as in docs/formats.md)."""
-    if objective == "csum":
-        return float(np.sum(end) + inst.ready.sum())
-    return max(float(np.max(end)) if len(end) else 0.0,
-               float(inst.ready.max()) if inst.n_agents else 0.0)
-
-
-def check_same_structure(est: Instance, true: Instance) -> None:
-    """Raise MatapInputError unless ``true`` has the ids, skills and links of ``est``."""
-    for f in ("skills", "agent_ids", "task_ids"):
-        if getattr(est, f) != getattr(true, f):
-            raise MatapInputError(f"true times: {f} differ from the instance's")
-    for f in ("agent_skill", "required", "succ", "next_task", "transfer_index", "ready"):
-        if not np.array_equal(getattr(est, f), getattr(true, f)):
-            raise MatapInputError(f"true times: {f} differ from the instance's")
 
 
 # ---------------------------------------------------------------------------- the simulator
@@ -661,52 +501,3 @@ def simulate(est: Instance, true: Instance, solver: Solver, objective: str, *,
     if keep_instances:
         res.meta["_instances"] = sim.instances  # tests only; not JSON
     return res
-
-
-def check_execution(true: Instance, res: SimulationResult, release: np.ndarray | None = None,
-                    replan_times: Sequence[float] | None = None, tol: float = 1e-6) -> list[str]:
-    """Physical checks of an execution; returns the violations (empty when all hold).
-
-    Every task ran once with one agent per required skill, for its true duration; every agent's
-    first task starts after ready + its true initial transfer, every later one after the
-    previous completion + the true transfer; no task starts before the (re-)plan that decided
-    it or before its release; the executed sequences form a feasible plan of ``true`` whose
-    eq. (1) times are never later than the executed ones.
-    """
-    bad: list[str] = []
-    T = true.n_tasks
-    if np.isnan(res.start).any() or np.isnan(res.end).any():
-        bad.append("some task never ran")
-        return bad
-    if not np.allclose(res.end - res.start, true.duration, atol=tol):
-        bad.append("a task did not last its true duration")
-    tix = true.transfer_index
-    count = np.zeros(T, dtype=int)
-    for a, seq in enumerate(res.sequences):
-        prev = -1
-        for v in seq:
-            count[v] += 1
-            if prev < 0:
-                need = true.ready[a] + true.initial_transfer[a, v]
-            else:
-                need = res.end[prev] + true.transfer[tix[a], prev, v]
-            if res.start[v] < need - tol:
-                bad.append(f"agent {true.agent_ids[a]} starts {true.task_ids[v]} at "
-                           f"{res.start[v]:.4f} < {need:.4f}")
-            prev = v
-    if not np.array_equal(count, true.required.sum(axis=1)):
-        bad.append("a task ran with the wrong number of agents")
-    if np.any(res.start < res.decided_at - tol):
-        bad.append("a task started before the plan that decided it")
-    if release is not None and np.any(res.start < release - tol):
-        bad.append("a task started before its release")
-    if replan_times is not None:
-        marks = np.asarray(sorted({0.0, *replan_times}))
-        if not np.all(np.isin(res.decided_at, marks)):
-            bad.append("decided_at is not a (re-)plan time")
-    sch = evaluate(true, Plan.from_lists(res.sequences))
-    if not sch.feasible:
-        bad.append(f"executed sequences are infeasible: {sch.reason}")
-    elif np.any(sch.start > res.start + tol):
-        bad.append("an executed start is earlier than equation (1) allows")
-    return bad
