@@ -149,21 +149,30 @@ def test_bad_input_is_one_line_error(tmp_path, capsys, monkeypatch):
 
 
 def test_policy_flag(tmp_path, capsys, monkeypatch):
-    """``--methods policy`` adds the policy's rows where the learned model is installed, and is
-    a one-line error where it is not."""
+    """``--methods policy`` adds the policy's rows where the learned model is installed (the
+    case where it is not: test_policy_flag_without_the_learned_model)."""
+    pytest.importorskip("torch")
     monkeypatch.setattr(table2, "TICKETS", (3,))
     args = ["--out", str(tmp_path / "x"), "--instance-cache", str(tmp_path / "c"),
             "--limit-instances", "1", "--objective", "cmax", "--methods", "policy"]
-    try:
-        registry.get("policy")
-    except MatapInputError:
-        assert _bench(*args) == 2
-        err = capsys.readouterr().err.strip()
-        assert "policy" in err and len(err.splitlines()) == 1
-        return
     assert _bench(*args) == 0
     rows = _rows(tmp_path / "x" / "results.csv")
     assert {r["method"] for r in rows} == {"policy"} and not any(r["error"] for r in rows)
+
+
+def test_policy_flag_without_the_learned_model(tmp_path, capsys, monkeypatch):
+    """Where the learned model's module cannot be imported, ``--methods policy`` is a one-line
+    error naming it, before anything is written."""
+    monkeypatch.setitem(registry.METHODS, "policy", "matap.learned.no_such_module:solve_greedy")
+    monkeypatch.setattr(table2, "TICKETS", (3,))
+    args = ["--out", str(tmp_path / "x"), "--instance-cache", str(tmp_path / "c"),
+            "--limit-instances", "1", "--objective", "cmax", "--methods", "policy"]
+    with pytest.raises(MatapInputError):
+        registry.get("policy")
+    assert _bench(*args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "not available" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "x" / "results.csv").exists()
 
 
 def test_report_means_and_paper_figures(tmp_path):
