@@ -28,6 +28,7 @@ import time
 import numpy as np
 from ortools.sat.python import cp_model
 
+from matap.graph import link_components
 from matap.instance import Instance
 from matap.interrupts import cpsat_solve
 from matap.mdp import InfeasibleInstance, check_objective
@@ -44,25 +45,8 @@ _EPS = 1e-9
 
 def components(inst: Instance) -> list[np.ndarray]:
     """The tasks grouped by precedence links over every skill (a ticket's chain, or a single
-    task), each component sorted by index."""
-    T = inst.n_tasks
-    parent = list(range(T))
-
-    def find(x: int) -> int:
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    for s in range(inst.n_skills):
-        for u in np.flatnonzero(inst.succ[s] >= 0).tolist():
-            a, b = find(u), find(int(inst.succ[s, u]))
-            if a != b:
-                parent[a] = b
-    groups: dict[int, list[int]] = {}
-    for t in range(T):
-        groups.setdefault(find(t), []).append(t)
-    return [np.asarray(sorted(g), dtype=np.int64) for g in groups.values()]
+    task), each component sorted by index (:func:`matap.graph.link_components`)."""
+    return link_components(inst)
 
 
 def restricted_arcs(inst: Instance, full: C.ArcStructure, plan: Plan, free: np.ndarray,

@@ -25,7 +25,7 @@ from functools import cached_property
 
 import numpy as np
 
-from matap.graph import topological_order
+from matap.graph import link_roots, topological_order
 from matap.instance import Instance
 
 
@@ -116,28 +116,14 @@ def tickets(inst: Instance) -> Tickets:
 def _build(inst: Instance) -> Tickets:
     T = inst.n_tasks
     labels = inst.tickets
-    # union-find over precedence links between unlabelled tasks
-    parent = list(range(T))
-
-    def find(x: int) -> int:
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    for s in range(inst.n_skills):
-        for u in np.flatnonzero(inst.succ[s] >= 0).tolist():
-            v = int(inst.succ[s, u])
-            if labels[u] is None and labels[v] is None:
-                ru, rv = find(u), find(v)
-                if ru != rv:
-                    parent[max(ru, rv)] = min(ru, rv)
+    # components of the precedence links between unlabelled tasks
+    root = link_roots(inst, np.asarray([lab is None for lab in labels], dtype=bool)).tolist()
     key_index: dict[tuple[str, object], int] = {}
     members: list[list[int]] = []
     names: list[str] = []
     for t in range(T):
         lab = labels[t]
-        key: tuple[str, object] = ("label", lab) if lab is not None else ("comp", find(t))
+        key: tuple[str, object] = ("label", lab) if lab is not None else ("comp", root[t])
         k = key_index.get(key)
         if k is None:
             k = key_index[key] = len(members)

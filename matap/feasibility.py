@@ -27,6 +27,7 @@ from functools import cached_property
 
 import numpy as np
 
+from .graph import link_components
 from .instance import Instance
 
 
@@ -113,21 +114,7 @@ class ChainStructure:
     @cached_property
     def components(self) -> tuple[np.ndarray, ...]:
         """Tasks connected by precedence links on any skill (tickets, in the data center)."""
-        T = self.inst.n_tasks
-        parent = list(range(T))
-
-        def find(x: int) -> int:
-            while parent[x] != x:
-                parent[x] = parent[parent[x]]
-                x = parent[x]
-            return x
-
-        for s_, u in zip(*np.nonzero(self.inst.succ >= 0), strict=True):
-            parent[find(int(u))] = find(int(self.inst.succ[s_, u]))
-        groups: dict[int, list[int]] = {}
-        for t in range(T):
-            groups.setdefault(find(t), []).append(t)
-        return tuple(np.array(g) for g in sorted(groups.values(), key=min))
+        return tuple(link_components(self.inst))
 
     def completion(self, remaining: np.ndarray, *, node_limit: int = 20_000) -> list[int] | None:
         """A completion order of the state with remaining-task mask ``remaining``, or None.

@@ -79,3 +79,36 @@ def twin_representative(inst: Instance) -> np.ndarray:
     for g in twin_classes(inst):
         cls[g] = g[0]
     return cls
+
+
+def link_roots(inst: Instance, within: np.ndarray | None = None) -> np.ndarray:
+    """(T,) int: per task, the smallest task of its component under the precedence links of
+    every skill (a ticket's chain, or the task alone); with ``within`` ((T,) bool), only links
+    between two tasks of ``within`` join."""
+    T = inst.n_tasks
+    parent = list(range(T))
+
+    def find(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for s in range(inst.n_skills):
+        for u in np.flatnonzero(inst.succ[s] >= 0).tolist():
+            v = int(inst.succ[s, u])
+            if within is not None and not (within[u] and within[v]):
+                continue
+            ru, rv = find(u), find(v)
+            if ru != rv:
+                parent[max(ru, rv)] = min(ru, rv)
+    return np.asarray([find(t) for t in range(T)], dtype=np.int64)
+
+
+def link_components(inst: Instance) -> list[np.ndarray]:
+    """The components of :func:`link_roots`, each sorted by task index, in the order of their
+    smallest task."""
+    groups: dict[int, list[int]] = {}
+    for t, r in enumerate(link_roots(inst).tolist()):
+        groups.setdefault(r, []).append(t)
+    return [np.asarray(g, dtype=np.int64) for g in groups.values()]
