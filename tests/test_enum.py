@@ -39,8 +39,18 @@ def test_enum_on_counterexample(objective):
 
 
 def test_enum_time_limit_reports_feasible_or_unknown():
-    inst = random_instance(7, n_tasks=9, n_skills=2, agents_per_skill=3, zero_times=False)
-    res = solve(inst, "csum", node_limit=50)
+    inst = random_instance(7, n_tasks=7, n_skills=2, agents_per_skill=3, zero_times=False)
+    res = solve(inst, "csum", node_limit=20)  # a node limit: the same cut on every machine
+    opt = solve(inst, "csum")
+    assert opt.status == "optimal"
     assert res.status in ("feasible", "unknown")
+    if res.bound is not None:
+        assert res.bound <= opt.value + 1e-9  # a proven bound never exceeds the optimum
     if res.plan is not None:
-        assert res.bound <= res.value + 1e-9
+        from matap.plan import evaluate
+
+        assert evaluate(inst, res.plan).objective("csum") == pytest.approx(res.value)
+        assert res.value >= opt.value - 1e-9
+        assert res.bound is None or res.bound <= res.value + 1e-9
+    else:
+        assert res.status == "unknown" and res.value is None
