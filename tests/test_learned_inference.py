@@ -152,8 +152,8 @@ def test_bench_runner_batches_policy_jobs(tmp_path) -> None:
     """``matap bench``'s runner sends the policy jobs of one method and objective through one
     batched call: the same plans and values as one job at a time, every time a share of the
     batch, rows for the other methods as before, and a rerun skips them all."""
-    from bench.batched import split_batched
-    from bench.runner import Job, Runner, run_job
+    from matap.bench.batched import split_batched
+    from matap.bench.runner import Job, Runner, run_job
 
     insts = {f"i{k}": generate(n, seed=70 + k) for k, n in enumerate((4, 9, 6, 12))}
     jobs = [Job(name, m, "cmax") for name in insts for m in ("policy", "spt")]
