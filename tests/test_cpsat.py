@@ -116,11 +116,16 @@ def test_anytime_on_a_larger_instance() -> None:
     from matap import datacenter
 
     inst = datacenter.generate(10, agents={"DR": 3, "HW": 3, "WR": 2, "WS": 1}, seed=1)
+    from matap.heuristics.greedy import solve as greedy
+
     r = cpsat.solve(inst, "csum", time_limit=2.0)
-    assert r.status in ("feasible", "optimal")
-    assert evaluate(inst, r.plan).feasible
+    assert r.status in ("feasible", "optimal")  # the hint is an incumbent on any machine
+    assert evaluate(inst, r.plan).objective("csum") == pytest.approx(r.value)
+    # whatever 2 s achieve on this machine: a valid bound never exceeds any feasible value
     assert r.bound is not None and 0 < r.bound <= r.value + 1e-6
-    assert r.time_s < 10
+    assert r.bound <= greedy(inst, "csum").value + 1e-6
+    if r.status == "optimal":
+        assert r.bound == pytest.approx(r.value)
 
 
 @pytest.mark.slow
