@@ -18,27 +18,30 @@ C_sum (:func:`csum_bounds`):
 
 * ``earliest``: the sum of the earliest completions e_v + delta_v, plus the ready times;
 * ``skill``: per skill s, the sum of z_v over its tasks is at least a machine-scheduling optimum
-  of its work (:meth:`matap.formulations._common.SkillLoad.csum_bound`: SRPT with releases on one
+  of its work (:meth:`SkillLoad.csum_bound`: SRPT with releases on one
   agent, shortest-first on m agents, a block (chain) version with Smith's rule), the other tasks
   counted at their earliest completions.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from matap.instance import Instance
 from matap.mdp import check_objective
 
-from . import _common as C
+from ._arcs import ArcStructure, TimeData, arc_structure, blocks
+from ._windows import earliest_starts, tails
 
 
 def _data(inst: Instance):
-    arcs = C.arc_structure(inst)
-    td = C.TimeData.of(inst)
-    es = C.earliest_starts(inst, arcs, td)
-    q = C.tails(inst, td, arcs)
-    loads = C.skill_loads(inst, arcs, td, es)
+    arcs = arc_structure(inst)
+    td = TimeData.of(inst)
+    es = earliest_starts(inst, arcs, td)
+    q = tails(inst, td, arcs)
+    loads = skill_loads(inst, arcs, td, es)
     return td, es, q, loads
 
 
@@ -76,3 +79,128 @@ def lower_bound(inst: Instance, objective: str) -> float:
     check_objective(objective)
     parts = cmax_bounds(inst) if objective == "cmax" else csum_bounds(inst)
     return max(parts.values())
+
+
+# ---------------------------------------------------------------------- skill loads
+@dataclass(frozen=True)
+class SkillLoad:
+    """The work of one skill: its tasks and the agents' busy time on each.
+
+    Each agent of skill s is busy on v from y_v - m_v to z_v, where m_v is the cheapest
+    transfer into v (from i(a) or any allowed task); these intervals never overlap within one
+    agent's sequence, and none starts before the agent's ready time.
+    """
+
+    skill: int
+    tasks: np.ndarray
+    busy: np.ndarray  # duration_v + m_v
+    release: np.ndarray  # max(earliest start - m_v, smallest ready time)
+    n_agents: int
+    ready_sum: float
+    ready_min: float
+    block_w: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    block_p: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    block_const: float = 0.0
+
+    def csum_bound(self) -> float:
+        """A lower bound on the sum of z_v over the skill's tasks: the best of two.
+
+        Tasks: with one agent, preemptive shortest-remaining-time on the busy intervals with
+        releases (the optimum of 1|r_j,pmtn|sum C_j); with m agents, shortest-busy-first from the
+        smallest ready time (the optimum of P||sum C_j).
+
+        Blocks (a chain on the skill is done by one agent without a break): block J with k_J
+        tasks and busy time p_J starts at S_J and its tasks end no earlier than S_J plus their
+        prefix of p_J, so the sum is at least sum_J k_J S_J + const; sum_J k_J (S_J + p_J) is a
+        weighted completion time on m agents, bounded by Smith's rule on one agent m times faster
+        plus (m-1)/(2m) sum k_J p_J (Eastman, Even and Isaacs, 1964).
+        """
+        n = len(self.tasks)
+        if n == 0:
+            return 0.0
+        if self.n_agents == 1:
+            lb_tasks = _srpt(self.busy, self.release)
+        else:
+            p = np.sort(self.busy)[::-1]  # longest first: multiplier 1, 1, ..., 2, 2, ...
+            mult = np.arange(n) // self.n_agents + 1
+            lb_tasks = float(n * self.ready_min + (p * mult).sum())
+        lb_blocks = 0.0
+        if len(self.block_w):
+            w, p, m = self.block_w, self.block_p, self.n_agents
+            order = np.argsort(-(w / np.maximum(p, 1e-12)), kind="stable")
+            wspt = float((w[order] * np.cumsum(p[order])).sum())
+            lb_blocks = (wspt / m + (m - 1) / (2 * m) * float((w * p).sum())
+                         + float(w.sum()) * self.ready_min + self.block_const)
+        return max(lb_tasks, lb_blocks)
+
+    def cmax_bound(self) -> float:
+        """A lower bound on the makespan: the agents' ready times plus the total busy time,
+        shared as evenly as possible."""
+        if len(self.tasks) == 0:
+            return 0.0
+        return float((self.ready_sum + self.busy.sum()) / self.n_agents)
+
+
+def _srpt(p: np.ndarray, r: np.ndarray) -> float:
+    """Sum of completion times of preemptive SRPT on one machine (optimal for 1|r,pmtn|sum C)."""
+    import heapq
+
+    order = np.argsort(r, kind="stable")
+    rem: list[tuple[float, int]] = []
+    t = 0.0
+    total = 0.0
+    k = 0
+    n = len(p)
+    while k < n or rem:
+        if not rem:
+            t = max(t, float(r[order[k]]))
+        while k < n and r[order[k]] <= t + 1e-12:
+            heapq.heappush(rem, (float(p[order[k]]), int(order[k])))
+            k += 1
+        left, j = heapq.heappop(rem)
+        nxt = float(r[order[k]]) if k < n else np.inf
+        if t + left <= nxt + 1e-12:
+            t += left
+            total += t
+        else:
+            heapq.heappush(rem, (left - (nxt - t), j))
+            t = nxt
+    return total
+
+
+def skill_loads(inst: Instance, arcs: ArcStructure, td: TimeData,
+                es: np.ndarray) -> list[SkillLoad]:
+    """One :class:`SkillLoad` per skill with tasks."""
+    T = inst.n_tasks
+    m_in = np.full((inst.n_skills, T), np.inf)
+    for a in range(inst.n_agents):
+        s = int(inst.agent_skill[a])
+        for u, v in arcs.arcs[a]:
+            m_in[s, v] = min(m_in[s, v], td.trans[a][u, v])
+        for v in arcs.first[a]:
+            if v >= 0:
+                m_in[s, v] = min(m_in[s, v], td.init[a, v])
+    out = []
+    for s in range(inst.n_skills):
+        tasks = np.flatnonzero(inst.required[:, s])
+        ags = inst.agents_of_skill[s]
+        if not len(tasks) or not len(ags):
+            continue
+        mv = np.where(np.isfinite(m_in[s, tasks]), m_in[s, tasks], 0.0)
+        busy = td.duration[tasks] + mv
+        rmin = float(td.ready[ags].min())
+        rel = np.maximum(es[tasks] - mv, rmin)
+        pos = {int(t): k for k, t in enumerate(tasks.tolist())}
+        bw, bp, bconst = [], [], 0.0
+        for blk in blocks(inst, s):
+            pre = 0.0
+            prefixes = []
+            for t in blk:
+                pre += float(busy[pos[t]])
+                prefixes.append(pre)
+            bw.append(len(blk))
+            bp.append(pre)
+            bconst += sum(prefixes) - len(blk) * pre
+        out.append(SkillLoad(s, tasks, busy, rel, len(ags), float(td.ready[ags].sum()), rmin,
+                             np.asarray(bw, float), np.asarray(bp, float), bconst))
+    return out
