@@ -25,7 +25,7 @@ from functools import cached_property
 
 import numpy as np
 
-from matap.graph import link_roots, topological_order
+from matap.graph import group_index, link_roots, topological_order
 from matap.instance import Instance
 
 
@@ -60,10 +60,7 @@ class Tickets:
     @cached_property
     def ticket_of(self) -> np.ndarray:
         """(T,) int: the ticket index of every task."""
-        out = np.empty(self.inst.n_tasks, dtype=np.int64)
-        for k, g in enumerate(self.groups):
-            out[g] = k
-        return out
+        return group_index(self.groups, self.inst.n_tasks)
 
     def order(self, rule: str) -> np.ndarray:
         """Ticket indices in the order of ``rule`` (``fcfs``, ``spt`` or ``lpt``).
@@ -106,11 +103,7 @@ def link_transfer(inst: Instance) -> np.ndarray:
 
 def tickets(inst: Instance) -> Tickets:
     """The :class:`Tickets` of ``inst``, cached on the instance."""
-    tk = inst.__dict__.get("_heuristics_tickets")
-    if tk is None:
-        tk = _build(inst)
-        object.__setattr__(inst, "_heuristics_tickets", tk)
-    return tk
+    return inst.memo("_heuristics_tickets", lambda: _build(inst))
 
 
 def _build(inst: Instance) -> Tickets:

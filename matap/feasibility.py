@@ -27,7 +27,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .graph import link_components
+from .graph import group_index, link_components
 from .instance import Instance
 
 
@@ -226,10 +226,7 @@ class ChainStructure:
 
     @cached_property
     def component_of(self) -> np.ndarray:
-        out = np.empty(self.inst.n_tasks, dtype=np.int64)
-        for k, c in enumerate(self.components):
-            out[c] = k
-        return out
+        return group_index(self.components, self.inst.n_tasks)
 
     def check_order(self, remaining: np.ndarray, order: list[int], free0=None) -> bool:
         """Whether taking the tasks of ``order`` (all of ``remaining``) one by one is feasible."""

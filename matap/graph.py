@@ -112,3 +112,11 @@ def link_components(inst: Instance) -> list[np.ndarray]:
     for t, r in enumerate(link_roots(inst).tolist()):
         groups.setdefault(r, []).append(t)
     return [np.asarray(g, dtype=np.int64) for g in groups.values()]
+
+
+def group_index(groups: Sequence[np.ndarray], n: int) -> np.ndarray:
+    """(n,) int: per item 0..n-1, the index of the group holding it (each item in one group)."""
+    out = np.empty(n, dtype=np.int64)
+    for k, g in enumerate(groups):
+        out[g] = k
+    return out

@@ -8,6 +8,7 @@ of docs/formats.md and raises :class:`~matap.errors.FormatError` with one line n
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -220,6 +221,15 @@ class Instance:
         s = set(np.flatnonzero((self.succ >= 0).any(axis=1)).tolist())
         s |= {int(self.agent_skill[a]) for a in np.flatnonzero(self.next_task >= 0)}
         return tuple(sorted(s))
+
+    def memo(self, key: str, build: Callable[[], Any]) -> Any:
+        """``build()``, computed once per instance and kept on it under ``key`` (structures the
+        methods derive from an instance: the chain structure, the tickets)."""
+        value = self.__dict__.get(key)
+        if value is None:
+            value = build()
+            object.__setattr__(self, key, value)
+        return value
 
     def agent_transfer(self, a: int) -> np.ndarray:
         """delta_a.. as a (T, T) matrix (row: from task, column: to task)."""

@@ -344,11 +344,7 @@ def objective_from_rewards(inst: Instance, rewards: Sequence[float], objective: 
 
 
 def _chains(inst: Instance) -> ChainStructure:
-    cs = inst.__dict__.get("_chain_structure")
-    if cs is None:
-        cs = ChainStructure(inst)
-        object.__setattr__(inst, "_chain_structure", cs)
-    return cs
+    return inst.memo("_chain_structure", lambda: ChainStructure(inst))
 
 
 def rollout(state: State, choose) -> State:
