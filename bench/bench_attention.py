@@ -11,8 +11,9 @@ subprocess per variant, so that the figures do not mix). Variants:
   and regrouped (these two compute the same function: checked here on shared weights);
 * ``cpu-naive`` / ``cpu-regrouped``: the ``cpu`` configuration (3 layers, 4 heads, D = 64).
 
-Writes the table into ``learned/README.md`` between the ``bench_attention`` markers (and prints
-it). Usage: ``python bench/bench_attention.py [--batch 16] [--repeat 3]``.
+Writes the table to ``--out`` (default ``reports/attention.md``, with the command and the
+machine at its top) and prints it; it never writes into the source tree.
+Usage: ``python bench/bench_attention.py [--batch 16] [--repeat 3] [--out FILE]``.
 """
 
 from __future__ import annotations
@@ -26,9 +27,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-README = ROOT / "learned" / "README.md"
-START, END = "<!-- bench_attention:start -->", "<!-- bench_attention:end -->"
+DEFAULT_OUT = "reports/attention.md"
 VARIANTS = {
     "paper-naive": ("paper", {}),
     "paper-e8-naive": ("paper", {"edge_dim": 8}),
@@ -104,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--one", help=argparse.SUPPRESS)
-    ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--out", default=DEFAULT_OUT, help=f"the report (default {DEFAULT_OUT})")
+    ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args(argv)
     if args.one:
         print(json.dumps(_measure(args.one, args.batch, args.repeat, args.threads)))
@@ -135,12 +135,13 @@ def main(argv: list[str] | None = None) -> int:
               "(also `tests/test_learned_model.py::test_regrouped_attention_equals_naive`)."]
     text = "\n".join(lines)
     print(text)
-    if not args.no_write and README.exists():
-        doc = README.read_text()
-        if START in doc and END in doc:
-            pre, rest = doc.split(START, 1)
-            _, post = rest.split(END, 1)
-            README.write_text(pre + START + "\n" + text + "\n" + END + post)
+    if not args.no_write:
+        from matap.bench.header import report_header
+
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text("\n".join(report_header("Attention variants: speed and memory", argv=argv))
+                       + "\n" + text + "\n")
     return 0
 
 
