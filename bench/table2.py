@@ -8,9 +8,14 @@ thresholds of 20/15/10/7.5 minutes; per cell the mean regret against looking int
 
 Methods: ``--methods M1,M2`` runs each listed method for every objective; by default each
 objective gets its best dispatching rule (LPT for C_max, SPT for C_sum; the report checks which
-rule is best on the estimates). One true-time draw per (instance, variance), shared by all
-methods, objectives and thresholds (paired comparison), seeded by the instance name and
-``--seed``.
+rule is best on the estimates) and the shipped learned policy ``policy`` (when torch is
+installed). The policy's hindsight solves run batched over the instances
+(``bench/batched.py``), and each group's plan at time 0 is solved once for all thresholds;
+the re-plans within one simulation depend on its execution and run one after the other.
+Beside the paper's hindsight, ``best.csv`` holds the best plan known on the true times
+(:func:`best_known_value`), the reference of the ``vs best known`` rows. One true-time draw
+per (instance, variance), shared by all methods, objectives and thresholds (paired
+comparison), seeded by the instance name and ``--seed``.
 
 Output (``--out``, default ``reports/table2``): ``results.csv`` with one row per (instance,
 method, objective, variance, threshold), appended and flushed as groups finish; a rerun with
@@ -27,7 +32,7 @@ import time
 import zlib
 from collections import defaultdict
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +50,8 @@ SEED0 = 30_000
 
 COLUMNS = ["instance", "tickets", "n_tasks", "method", "objective", "variance", "threshold",
            "realized", "hindsight", "regret", "replans", "replans_arrival", "diverted",
-           "planned", "solve_calls", "time_s", "truth_seed", "error"]
+           "planned", "solve_calls", "time_s", "truth_seed", "error", "best_known"]
+BEST_ITERATIONS = 1000  # ls iterations on the true times: the best plan we know (best_known)
 
 # The paper's Table 2 (learned policy): (objective, tickets, variance) -> five
 # (regret %, re-plans) pairs: planning once, then thresholds 20, 15, 10, 7.5 min.
@@ -98,7 +104,8 @@ class Group:
     thresholds: tuple[float | None, ...]
     seed: int
     time_limit: float | None
-    hindsight: float | None = None  # from a row already done (resume)
+    hindsight: float | None = None  # from a row already done (resume) or a batched solve
+    best_known: float | None = None  # ls on the true times (best.csv), shared by all methods
 
 
 def run_group(g: Group) -> list[dict[str, Any]]:
@@ -112,12 +119,14 @@ def run_group(g: Group) -> list[dict[str, Any]]:
     ts = truth_seed(g.instance, g.seed)
     base = {"instance": g.instance, "tickets": len({t for t in est.tickets if t is not None}),
             "n_tasks": est.n_tasks, "method": g.method, "objective": g.objective,
-            "variance": g.variance, "truth_seed": ts}
+            "variance": g.variance, "truth_seed": ts,
+            "best_known": "" if g.best_known is None else g.best_known}
     rows: list[dict[str, Any]] = []
     try:
         true = realize(est, g.variance, ts)
         solver, future = methods.replanning_solvers(g.method, est, time_limit=g.time_limit,
                                                     seed=g.seed)
+        solver = _memo(solver)  # the plan at time 0 is the same for every threshold
         h = g.hindsight
         if h is None:
             from matap.plan import evaluate
@@ -141,6 +150,87 @@ def run_group(g: Group) -> list[dict[str, Any]]:
                      "planned": s["planned"], "solve_calls": s["solve_calls"],
                      "time_s": round(time.perf_counter() - t0, 4), "error": ""})
     return rows
+
+
+def _digest(inst) -> str:
+    """A content hash of an instance (what a deterministic solver's plan depends on)."""
+    import hashlib
+
+    h = hashlib.sha1()
+    for a in (inst.duration, inst.ready, inst.next_task, inst.required, inst.transfer,
+              inst.transfer_index, inst.initial_transfer, inst.succ, inst.pred,
+              inst.agent_skill):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def _memo(solver):
+    """``solver`` remembering its plans by instance content (every method here is seeded, so
+    the same instance gives the same plan): simulations of one group at different thresholds
+    share the plan at time 0 instead of solving it again."""
+    cache: dict[tuple[str, str], Any] = {}
+
+    def solve(inst, objective):
+        k = (_digest(inst), str(objective))
+        if k not in cache:
+            cache[k] = solver(inst, objective)
+        return cache[k]
+
+    solve.__name__ = getattr(solver, "__name__", "solver")
+    return solve
+
+
+def best_known_value(path: str, objective: str, variance: str, seed: int) -> float:
+    """The best plan we know on the true times of one (instance, variance): ``ls`` for
+    :data:`BEST_ITERATIONS` iterations (from the best of the rules and ``greedy``; iteration
+    mode is deterministic for a seed, unlike a time budget) on the true instance."""
+    from matap import methods
+    from matap.instance import Instance
+    from matap.uncertainty import realize
+
+    est = Instance.load(path)
+    true = realize(est, variance, truth_seed(_name_of(path), seed))
+    return float(methods.solve("ls", true, objective, iterations=BEST_ITERATIONS,
+                               seed=seed).value)
+
+
+def _name_of(path: str) -> str:
+    from .runner import instance_key
+
+    return instance_key(path)
+
+
+def _batched_hindsight(groups: list[Group]) -> list[Group]:
+    """For methods with a batch solve (``bench/batched.py``: the learned policy), the hindsight
+    solves (the method on the true times) of all groups in one batched call per (method,
+    objective); the groups get their hindsight value."""
+    from dataclasses import replace
+
+    from matap import methods
+    from matap.instance import Instance
+    from matap.plan import evaluate
+    from matap.simulate import objective_of
+    from matap.uncertainty import realize
+
+    from .batched import batch_function
+
+    todo: dict[tuple, list[int]] = defaultdict(list)
+    for i, g in enumerate(groups):
+        if g.hindsight is None and batch_function(g.method) is not None:
+            todo[(g.method, g.objective, g.seed, g.time_limit)].append(i)
+    out = list(groups)
+    for (method, obj, seed, tl), idx in todo.items():
+        trues = []
+        for i in idx:
+            g = groups[i]
+            trues.append(realize(Instance.load(g.path), g.variance, truth_seed(g.instance, seed)))
+        methods.check_options(method, {})
+        res = batch_function(method)(trues, obj, time_limit=tl, seed=seed)
+        for i, true, r in zip(idx, trues, res, strict=True):
+            if r.plan is not None:
+                h = objective_of(true, evaluate(true, r.plan).end, obj)
+                out[i] = replace(groups[i], hindsight=h)
+    return out
 
 
 def _last_line(e: BaseException) -> str:
@@ -203,7 +293,15 @@ def _methods(args) -> dict[str, list[str]]:
         for m in ms:
             registry.get(m)
         return {o: ms for o in objectives}
-    return {o: [DEFAULT_METHODS[o]] for o in objectives}
+    return {o: [DEFAULT_METHODS[o], *(["policy"] if _policy_available() else [])]
+            for o in objectives}
+
+
+def _policy_available() -> bool:
+    """The learned policy (torch installed): run by default beside the rules."""
+    from .presets import _policy_available as available
+
+    return available()
 
 
 def run(args: Any) -> int:
@@ -267,8 +365,14 @@ def run(args: Any) -> int:
                             groups.append(Group(name, str(path), m, obj, var, tuple(todo),
                                                 args.seed, args.time_limit, h))
     workers = args.workers or min(2, os.cpu_count() or 1)
-    bar = _bar(total, total - sum(len(g.thresholds) for g in groups), not args.no_progress)
     t0 = time.perf_counter()
+    # the best plan known on the true times, per (instance, objective, variance) of this run
+    best = _best_known(out / "best.csv", sets, methods, args.seed, workers,
+                       not args.no_progress)
+    groups = [replace(g, best_known=best.get((g.instance, g.objective, g.variance)))
+              for g in groups]
+    groups = _batched_hindsight(groups)
+    bar = _bar(total, total - sum(len(g.thresholds) for g in groups), not args.no_progress)
     try:
         for rows in _execute(groups, workers):
             results.append(rows)
@@ -283,11 +387,57 @@ def run(args: Any) -> int:
     labels = {threshold_label(t) for t in THRESHOLDS}
     rows = [r for k, r in results.done.items()
             if k[0] in names and k[3] in VARIANCES and k[4] in labels]
+    rows = [{**r, "best_known": best.get((r["instance"], r["objective"], r["variance"]), "")}
+            for r in rows]
     rules = rule_check(sets, out / "rules.csv")
     path = write_report(out, sets, rows, rules, command=command, wall_s=wall,
                         workers=workers, limit=args.limit_instances)
     print(f"wrote {path} ({len(rows)} rows)")
     return 0
+
+
+def _best_known(path: Path, sets: dict[str, dict[str, Path]], methods: dict[str, list[str]],
+                seed: int, workers: int, progress: bool) -> dict[tuple[str, str, str], float]:
+    """``best.csv``: :func:`best_known_value` of every (instance, objective, variance) of the
+    run, computed where missing (rows appended as they finish, so a rerun resumes)."""
+    have: dict[tuple[str, str, str], float] = {}
+    if path.exists():
+        with path.open(newline="") as f:
+            for r in csv.DictReader(f):
+                if r.get("best_known") and str(r.get("seed")) == str(seed):
+                    have[(r["instance"], r["objective"], r["variance"])] = float(r["best_known"])
+    todo = [(name, str(p), obj, var) for files in sets.values() for name, p in files.items()
+            for obj in methods for var in VARIANCES if (name, obj, var) not in have]
+    new = not path.exists()
+    with path.open("a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["instance", "objective", "variance", "seed",
+                                          "best_known"])
+        if new:
+            w.writeheader()
+        from .runner import _bar as bar_of
+        from .runner import pool_map
+
+        bar = bar_of(len(todo), 0, "best known", progress)
+        args = [(p, obj, var, seed) for _, p, obj, var in todo]
+        it = (zip(todo, map(lambda a: best_known_value(*a), args), strict=True) if workers <= 1
+              else _ordered(pool_map(_best_job, [(k, a) for k, a in zip(todo, args, strict=True)],
+                                     workers)))
+        for (name, _, obj, var), v in it:
+            have[(name, obj, var)] = v
+            w.writerow({"instance": name, "objective": obj, "variance": var, "seed": seed,
+                        "best_known": v})
+            f.flush()
+            bar.update(1)
+        bar.close()
+    return have
+
+
+def _best_job(key: tuple, args: tuple) -> tuple[tuple, float]:
+    return key, best_known_value(*args)
+
+
+def _ordered(it):
+    yield from it
 
 
 def _bar(total: int, initial: int, enabled: bool):
@@ -339,7 +489,13 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[tuple, dict[str, float]]:
     """Mean regret (%) and mean re-plans per (method, objective, tickets, variance, threshold)
     over the rows without error; ``n`` counts them, ``failed`` the rows with an error."""
     acc: dict[tuple, dict[str, list]] = defaultdict(lambda: {"regret": [], "replans": [],
-                                                             "failed": []})
+                                                             "failed": [], "regret_best": []})
+    best: dict[tuple, float] = {}  # min of best_known and every method's hindsight
+    for r in rows:
+        k = (r["instance"], r["objective"], r["variance"])
+        for v in (_f(r.get("best_known")), _f(r.get("hindsight"))):
+            if v is not None and not r.get("error"):
+                best[k] = min(best.get(k, v), v)
     for r in rows:
         k = (r["method"], r["objective"], int(r["tickets"]) if r.get("tickets") else 0,
              r["variance"], str(r["threshold"]))
@@ -348,10 +504,22 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[tuple, dict[str, float]]:
             continue
         acc[k]["regret"].append(_f(r["regret"]))
         acc[k]["replans"].append(_f(r["replans"]))
+        b = best.get((r["instance"], r["objective"], r["variance"]))
+        if _f(r.get("best_known")) is not None and b and _f(r.get("realized")) is not None:
+            acc[k]["regret_best"].append(100 * (_f(r["realized"]) - b) / b)
     return {k: {"n": len(v["regret"]), "failed": len(v["failed"]),
                 "regret": float(np.mean(v["regret"])) if v["regret"] else float("nan"),
-                "replans": float(np.mean(v["replans"])) if v["replans"] else float("nan")}
+                "replans": float(np.mean(v["replans"])) if v["replans"] else float("nan"),
+                "n_best": len(v["regret_best"]),
+                "regret_best": (float(np.mean(v["regret_best"])) if v["regret_best"]
+                                else float("nan"))}
             for k, v in acc.items()}
+
+
+def _cell_best(s: dict[str, float] | None) -> str:
+    if s is None or not s.get("n_best"):
+        return "-"
+    return f"{s['regret_best']:.2f}%"
 
 
 def _cell(s: dict[str, float] | None) -> str:
@@ -382,6 +550,13 @@ def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[st
         "shared by every method, objective and threshold. Re-planning model and the fate of "
         "moving agents: docs/replanning.md.",
         "",
+        "Two hindsights. The paper's (row `ours`): the same method on the true times; a "
+        "heuristic's hindsight can be beaten by executing its own plan, so this regret can be "
+        "negative. Row `ours vs best known`: against the best plan we know on the true times, "
+        f"the smaller of `ls` ({BEST_ITERATIONS} iterations) on the true instance (`best.csv`) "
+        "and every "
+        "method's hindsight in this table (the same reference for every method).",
+        "",
         f"Instances: {counts} (data-center generator, 8/8/3/2 agents)"
         + (f"; capped at {limit} per set by `--limit-instances` (the paper uses 128)."
            if limit else "."),
@@ -400,6 +575,10 @@ def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[st
             failed = sum(c["failed"] for c in cells if c)
             lines.append(f"| {tickets} | ours | {n}" + (f" ({failed} failed)" if failed else "")
                          + " | " + " | ".join(_cell(c) for c in cells) + " |")
+            nb = min((c.get("n_best", 0) for c in cells if c), default=0)
+            if nb:
+                lines.append(f"| {tickets} | ours vs best known | {nb} | "
+                             + " | ".join(_cell_best(c) for c in cells) + " |")
             paper = [PAPER_TABLE2.get((obj, tickets, v)) for v in VARIANCES]
             if all(paper):
                 pc = [f"{r:.2f}% ({k})" for p in paper for r, k in p]

@@ -51,6 +51,7 @@ def _bench(*args: str) -> int:
 
 
 def test_folder_run_rows_report_and_resume(folder, tmp_path, monkeypatch):
+    monkeypatch.setattr(table2, "_policy_available", lambda: False)  # the rules only here
     out = tmp_path / "t2"
     assert _bench("--instances", str(folder), "--out", str(out)) == 0
     rows = _rows(out / "results.csv")
@@ -84,13 +85,15 @@ def test_folder_run_rows_report_and_resume(folder, tmp_path, monkeypatch):
     assert (out / "regret.png").stat().st_size > 0 and (out / "rules.csv").exists()
 
     # rerun: nothing recomputed
+    real_run_group = table2.run_group
+
     def boom(g):
         raise AssertionError("recomputed a finished row")
 
     monkeypatch.setattr(table2, "run_group", boom)
     assert _bench("--instances", str(folder), "--out", str(out)) == 0
     assert len(_rows(out / "results.csv")) == len(rows)
-    monkeypatch.undo()
+    monkeypatch.setattr(table2, "run_group", real_run_group)
 
     # a run stopped part-way: exactly the missing rows are computed, hindsight reused
     lines = (out / "results.csv").read_text().splitlines()
@@ -114,6 +117,7 @@ def test_folder_run_rows_report_and_resume(folder, tmp_path, monkeypatch):
 
 
 def test_limit_instances_and_objective_with_the_preset(tmp_path, monkeypatch):
+    monkeypatch.setattr(table2, "_policy_available", lambda: False)  # the rules only here
     monkeypatch.setattr(table2, "TICKETS", (3,))
     out = tmp_path / "t2"
     assert _bench("--limit-instances", "2", "--objective", "cmax", "--out", str(out),
@@ -121,7 +125,7 @@ def test_limit_instances_and_objective_with_the_preset(tmp_path, monkeypatch):
     rows = _rows(out / "results.csv")
     assert len({r["instance"] for r in rows}) == 2
     assert len(rows) == 2 * 2 * N_THRESHOLDS and {r["objective"] for r in rows} == {"cmax"}
-    assert len(list((tmp_path / "cache" / "t2-3t").glob("*.json"))) == 2
+    assert len(list((tmp_path / "cache").glob("t2-3t*/*.json"))) == 2  # folder: set + profile
     assert "capped at 2" in (out / "report.md").read_text()
 
 
@@ -219,3 +223,43 @@ def test_replan_trend_holds_for_lpt_on_12_instances():
 
     res = measure(12, 40, "high", "lpt", "cmax", (None, 20.0, 7.5))
     assert res["trend"]["regret_falls"] and res["trend"]["replans_rise"]
+
+
+def test_policy_beside_the_rules_batched_hindsight_and_best_known(folder, tmp_path):
+    """By default the policy runs beside the rules; its hindsight (batched over the instances)
+    is the value the one-by-one path computes; ``best_known`` is ls on the true times
+    (recomputed here independently) and the ``vs best known`` regret uses the smaller of it and
+    every method's hindsight, so it is never below what a plan on the true times allows."""
+    pytest.importorskip("torch")
+    out = tmp_path / "t2p"
+    assert _bench("--instances", str(folder), "--out", str(out), "--objective", "cmax") == 0
+    rows = _rows(out / "results.csv")
+    assert {r["method"] for r in rows} == {"lpt", "policy"} and not any(r["error"] for r in rows)
+    best = {(r["instance"], r["objective"], r["variance"]): float(r["best_known"])
+            for r in _rows(out / "best.csv")}
+    for r in rows:
+        if r["method"] != "policy" or r["threshold"] != "once":
+            continue
+        est = Instance.load(folder / f"{r['instance']}.json")
+        true = realize(est, r["variance"], table2.truth_seed(r["instance"], 0))
+        _, future = registry.replanning_solvers("policy", est)
+        from matap.plan import evaluate
+        from matap.simulate import objective_of
+
+        h = objective_of(true, evaluate(true, future(true, "cmax")).end, "cmax")
+        assert float(r["hindsight"]) == pytest.approx(h, abs=1e-6)
+        ls = registry.solve("ls", true, "cmax", iterations=table2.BEST_ITERATIONS).value
+        assert best[(r["instance"], "cmax", r["variance"])] == pytest.approx(ls)
+    summ = table2.summarize([{**r, "best_known": best[(r["instance"], r["objective"],
+                                                        r["variance"])]} for r in rows])
+    for k, s in summ.items():
+        ref = [min([best[(r["instance"], "cmax", r["variance"])]]
+                   + [float(x["hindsight"]) for x in rows if x["instance"] == r["instance"]
+                      and x["variance"] == r["variance"]])
+               for r in rows if (r["method"], r["variance"], r["threshold"]) == (k[0], k[3], k[4])]
+        real = [float(r["realized"]) for r in rows
+                if (r["method"], r["variance"], r["threshold"]) == (k[0], k[3], k[4])]
+        want = np.mean([100 * (a - b) / b for a, b in zip(real, ref, strict=True)])
+        assert s["regret_best"] == pytest.approx(want) and s["regret_best"] >= -1e-9
+    text = (out / "report.md").read_text()
+    assert "method `policy`" in text and "ours vs best known" in text
