@@ -251,7 +251,13 @@ def test_cli_export(tmp_path, capsys) -> None:
                      "--out", str(out)]) == 0
         text = out.read_text()
         assert "x_DR0_L_P" in text and "d_DR_L_P" in text
-    assert main(["export", str(inst_path), "--objective", "nope", "--out", str(out)]) == 2
-    assert main(["export", str(inst_path), "--objective", "cmax", "--format", "xls",
-                 "--out", str(out)]) == 2
-    assert "Traceback" not in capsys.readouterr().err
+    import subprocess
+    import sys
+
+    for bad in (["--objective", "nope"], ["--objective", "cmax", "--format", "xls"]):
+        # a real subprocess: an escaping exception would show here (capsys never sees one)
+        r = subprocess.run([sys.executable, "-m", "matap", "export", str(inst_path), *bad,
+                            "--out", str(tmp_path / "bad.lp")], capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert "Traceback" not in r.stderr and not (tmp_path / "bad.lp").exists()

@@ -234,6 +234,21 @@ def test_ctrl_c_during_bench_stores_no_row_for_the_interrupted_job(tmp_path: Pat
     assert not (tmp_path / "b" / "plans" / "big.cpsat.csum.json").exists()
 
 
+def test_sigterm_during_a_solve_exits_143_with_one_line(tmp_path: Path):
+    import signal
+
+    _big_instance(tmp_path / "big.json")
+    marker = tmp_path / "solving"
+    p = driver(["solve", "big.json", "--method", "cpsat", "--objective", "csum", "--time-limit",
+                "300", "--out", "plan.json"], tmp_path, cpsat_marker=str(marker))
+    wait_for(marker.exists, "the CP-SAT solve to start")
+    os.kill(p.pid, signal.SIGTERM)
+    out, err = p.communicate(timeout=TIMEOUT)
+    assert p.returncode == 143, (p.returncode, err)
+    assert len(err.strip().splitlines()) == 1 and "interrupted" in err
+    assert not (tmp_path / "plan.json").exists()
+
+
 def test_torn_row_is_dropped_and_recomputed(insts: Path, tmp_path: Path):
     from matap.cli import main
 
@@ -388,6 +403,15 @@ _BAD = [
     ("generate --tickets 0 --out z.json", "--tickets"),
     ("train --objective cmax --tickets 0 --out tr0 --instances 2", "--tickets"),
     ("train --objective cmax --resume --out trnone --instances 2", "--resume"),
+    # input files and plans
+    ("validate nofile.json", "nofile.json"),
+    ("validate adir", "adir"),
+    ("evaluate i.json adir", "adir"),
+    ("evaluate i.json i.json", "i.json"),
+    ("solve nofile.json --method fcfs --objective cmax", "nofile.json"),
+    ("solve i.json --method gredy --objective cmax", "gredy"),
+    ("gantt i.json i.json --out g.png", "i.json"),
+    ("bench table2 --limit-instances 0 --out bb --no-progress", "--limit-instances"),
     ("bench cfg-key.json --out bb --no-progress", "objectivs"),
     ("bench cfg-method.json --out bb --no-progress", "gredy"),
 ]
