@@ -423,16 +423,22 @@ def run(args) -> int:
     return 0
 
 
-def build(version_dir: Path, sets: Sequence[SetSpec], progress: bool = True) -> None:
-    """Write the instances of ``sets`` (existing files are kept: a version is fixed once made)."""
-    from matap.datacenter import generate_dict
+PROFILE = "paper"  # the generator profile of v1 (matap.datacenter.PROFILES), pinned
+
+
+def build(version_dir: Path, sets: Sequence[SetSpec], progress: bool = True,
+          profile_name: str = PROFILE) -> None:
+    """Write the instances of ``sets`` with the generator profile ``profile_name`` (existing
+    files are kept: a version is fixed once made)."""
+    from matap.datacenter import generate_dict, profile
     from matap.jsonio import write_json
 
+    params = profile(profile_name)
     for spec in sets:
         d = version_dir / spec.name / "instances"
         d.mkdir(parents=True, exist_ok=True)
         for tickets, seed in spec.members:
-            doc = generate_dict(tickets, agents=dict(spec.agents), seed=seed)
+            doc = generate_dict(tickets, agents=dict(spec.agents), seed=seed, params=params)
             p = d / f"{doc['name']}.json.gz"
             if not p.exists():
                 write_json(doc, p, indent=None)

@@ -16,7 +16,9 @@ written down in this project; where none is known to us the column says so and o
 optimum (if any) is the reference. A method value below a published optimum, or a proven bound
 above it, is flagged: either would mean a mapping error.
 
-Run (about 10 minutes on 2 cores; resumable through the CSV)::
+Beside the exact models, the constructive and anytime methods (``greedy``, ``ls``, ``lns``)
+run with the same limit; on the minimum-latency instances of 42+ nodes every method gets
+``--mlp-limit`` (60 s). Run (about 40 minutes on 2 cores; resumable through the CSV)::
 
     python -m matap.bench.external
 """
@@ -70,20 +72,31 @@ def _ext_dir() -> Path:
     return here if here.exists() else Path("/work/shared/benchmarks/external")
 
 
+EXACT = ("cpsat", "mip-highs", "mip")
+HEURISTICS = ("greedy", "ls", "lns")
+
+
 def plan_runs(small_limit: float, large_limit: float, mip_limit: float,
-              mip_max_tasks: int) -> list[dict[str, Any]]:
-    """Every (set, instance, objective, method, limit) the report runs."""
+              mip_max_tasks: int, heuristics: tuple[str, ...] = HEURISTICS,
+              mlp_limit: float = 60.0, only: set[str] | None = None) -> list[dict[str, Any]]:
+    """Every (set, instance, objective, method, limit) the report runs: the exact models, and
+    ``heuristics`` with the same limit as ``cpsat``; on the minimum-latency instances of 42+
+    nodes (``csum``) every method gets ``mlp_limit``."""
     runs: list[dict[str, Any]] = []
 
     def add(st: str, name: str, path: str, closing: bool, fmt: str, objs: list[str],
             tasks: int, limit: float, published: dict[str, float | None]) -> None:
+        if only is not None and name not in only:
+            return
         for obj in objs:
             methods = ["cpsat"] + (["mip-highs", "mip"] if tasks <= mip_max_tasks else [])
+            methods += list(heuristics)
+            mlp = st == "tsp+mlp" and obj == "csum" and name in TSP_LARGE
             for m in methods:
+                lim = mlp_limit if mlp else (mip_limit if m.startswith("mip") else limit)
                 runs.append({"set": st, "instance": name, "path": path, "closing": closing,
                              "fmt": fmt, "objective": obj, "method": m,
-                             "time_limit": limit if m == "cpsat" else mip_limit,
-                             "published": published.get(obj)})
+                             "time_limit": lim, "published": published.get(obj)})
 
     for name in TSP_SMALL + TSP_LARGE:
         n = int("".join(c for c in name if c.isdigit()))
@@ -115,7 +128,7 @@ def run_one(r: dict[str, Any]) -> dict[str, Any]:
     else:
         doc = importers.from_vallada_ruiz(path)
     inst = Instance.from_dict(doc)
-    res = registry.solve(r["method"], inst, r["objective"], time_limit=r["time_limit"])
+    res = registry.solve(r["method"], inst, r["objective"], time_limit=float(r["time_limit"]))
     return {"set": r["set"], "instance": r["instance"], "tasks": inst.n_tasks,
             "objective": r["objective"], "method": r["method"], "status": res.status,
             "value": "" if res.value is None else f"{res.value:.4f}",
@@ -133,13 +146,14 @@ def _f(x: Any) -> float | None:
 
 
 def write_report(rows: list[dict[str, str]], planned: list[dict[str, Any]], out: Path,
-                 command: str) -> None:
+                 command: str, note: str = "") -> None:
     by = {_key(r): r for r in rows}
     lines = [
         "# External benchmarks: classic problems as special cases of MATAP",
         "",
         f"Produced by: `{command}`",
         "",
+        *([note, ""] if note else []),
         machine_line(),
         "",
         "Instances from `shared/benchmarks/external/` imported with `matap import` (MAPPING.md):"
@@ -159,10 +173,12 @@ def write_report(rows: list[dict[str, str]], planned: list[dict[str, Any]], out:
     for p in planned:
         if p["set"] not in sets:
             sets.append(p["set"])
+    cols = list(EXACT) + [m for m in dict.fromkeys(p["method"] for p in planned) if m not in EXACT]
+    mlp_gaps: dict[str, list[float]] = {}
     for st in sets:
-        lines += [f"## {st}", "", "| instance | tasks | objective | published | cpsat | "
-                  "mip-highs | mip | best gap % |", "| --- | --- | --- | --- | --- | --- | --- "
-                  "| --- |"]
+        lines += [f"## {st}", "", "| instance | tasks | objective | published | "
+                  + " | ".join(cols) + " | best gap % |",
+                  "| --- | --- | --- | --- | " + " | ".join("---" for _ in cols) + " | --- |"]
         seen = []
         for p in planned:
             if p["set"] != st or (p["instance"], p["objective"]) in seen:
@@ -171,7 +187,7 @@ def write_report(rows: list[dict[str, str]], planned: list[dict[str, Any]], out:
             cells = [p["instance"], "", p["objective"],
                      "-" if p["published"] is None else f"{p['published']:g}"]
             best = None
-            for m in ("cpsat", "mip-highs", "mip"):
+            for m in cols:
                 r = by.get((p["instance"], p["objective"], m))
                 planned_here = any(q["instance"] == p["instance"] and q["objective"] ==
                                    p["objective"] and q["method"] == m for q in planned)
@@ -199,6 +215,13 @@ def write_report(rows: list[dict[str, str]], planned: list[dict[str, Any]], out:
                     cells[3] = f"- (ours: {v:g})"
             pub = p["published"]
             cells.append("-" if pub is None or best is None else f"{100 * (best - pub) / pub:.2f}")
+            if st == "tsp+mlp" and p["objective"] == "csum" and pub is not None:
+                for m in cols:
+                    r = by.get((p["instance"], p["objective"], m))
+                    if r is not None and _f(r["value"]) is not None:
+                        mlp_gaps.setdefault(m, []).append(100 * (float(r["value"]) - pub) / pub)
+                if best is not None:
+                    mlp_gaps.setdefault("best", []).append(100 * (best - pub) / pub)
             lines.append("| " + " | ".join(str(c) for c in cells) + " |")
         lines.append("")
     proven = {}
@@ -206,9 +229,17 @@ def write_report(rows: list[dict[str, str]], planned: list[dict[str, Any]], out:
         if r["status"] == "optimal":
             proven.setdefault(r["method"], []).append(r["instance"] + "/" + r["objective"])
     lines += ["## Summary", ""]
-    for m in ("cpsat", "mip-highs", "mip"):
+    for m in cols:
         n_run = sum(1 for r in rows if r["method"] == m)
         lines.append(f"- `{m}`: proved {len(proven.get(m, []))} of {n_run} runs optimal.")
+    if mlp_gaps:
+        parts = [f"`{m}` {sum(g) / len(g):.2f} % ({len(g)})" for m, g in mlp_gaps.items()
+                 if m != "best"]
+        if "best" in mlp_gaps:
+            g = mlp_gaps["best"]
+            parts.append(f"best matap method {sum(g) / len(g):.2f} % ({len(g)} instances)")
+        lines.append("- Minimum latency (csum, 42+ nodes), mean gap to the published optimum "
+                     "(instances with a value): " + "; ".join(parts) + ".")
     agree = []
     for r in rows:
         pub = _f(r["published"])
@@ -237,10 +268,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--mip-limit", type=float, default=8.0)
     p.add_argument("--mip-max-tasks", type=int, default=17,
                    help="run the MIPs only up to this many tasks")
+    p.add_argument("--heuristics", default=",".join(HEURISTICS),
+                   help="anytime/constructive methods run beside the exact ones (same limit as cpsat)")
+    p.add_argument("--mlp-limit", type=float, default=60.0,
+                   help="seconds for every method on the minimum-latency instances of 42+ nodes")
+    p.add_argument("--only", default=None, help="comma-separated instance names (a subset)")
+    p.add_argument("--note", default="", help="a line for the report header (how rows came)")
     p.add_argument("--csv", default="reports/external.csv")
     p.add_argument("--out", default="reports/external.md")
     a = p.parse_args(argv)
-    planned = plan_runs(a.small_limit, a.large_limit, a.mip_limit, a.mip_max_tasks)
+    planned = plan_runs(a.small_limit, a.large_limit, a.mip_limit, a.mip_max_tasks,
+                        tuple(m for m in a.heuristics.split(",") if m), a.mlp_limit,
+                        set(a.only.split(",")) if a.only else None)
     csv_path, out = Path(a.csv), Path(a.out)
     rows: list[dict[str, str]] = []
     if csv_path.exists():
@@ -267,8 +306,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{row['instance']} {row['objective']} {row['method']}: {row['status']} "
                   f"{row['value']} (bound {row['bound']}, published {row['published']}) "
                   f"{time.time() - t0:.1f} s", flush=True)
-            write_report(rows, planned, out, command)
-    write_report(rows, planned, out, command)
+            write_report(rows, planned, out, command, a.note)
+    write_report(rows, planned, out, command, a.note)
     print(f"wrote {out}")
     return 0
 

@@ -45,6 +45,54 @@ def _data(inst: Instance):
     return td, es, q, loads
 
 
+def head_transfer_assignment(inst: Instance, s: int, td: TimeData) -> tuple[float, float]:
+    """(cheapest total transfer into the block heads of skill s, the same by cheapest arcs).
+
+    Every block (a chain on s, done by one agent without a break) is entered once, either
+    from an agent's initial task or from the tail of another block, and every tail and every
+    initial task is left at most once: the cheapest such entry costs form an assignment
+    problem (heads to tails and agents), solved exactly; the second number is the sum of each
+    head's cheapest entry alone (what :class:`SkillLoad` counts). Both are lower bounds on the
+    agents' total transfer time into the heads.
+    """
+    from ortools.graph.python import linear_sum_assignment
+
+    blks = blocks(inst, s)
+    ags = inst.agents_of_skill[s].tolist()
+    nb, m = len(blks), len(ags)
+    if not nb or not m:
+        return 0.0, 0.0
+    heads = [b[0] for b in blks]
+    tails_ = [b[-1] for b in blks]
+    scale = 1000.0
+    cost = np.full((nb + m, nb + m), np.inf)
+    for i, h in enumerate(heads):
+        bound_to = [a for a in ags if inst.next_task[a] == h]
+        for k, a in enumerate(ags):
+            if bound_to and a not in bound_to:
+                continue
+            if inst.next_task[a] >= 0 and inst.next_task[a] != h:
+                continue
+            cost[i, nb + k] = td.init[a, h]
+        if not bound_to:
+            for j, t in enumerate(tails_):
+                if j != i:
+                    cost[i, j] = min(td.trans[a][t, h] for a in ags)
+    cost[nb:, :] = 0.0  # unused tails and initial tasks (an agent's last block, idle agents)
+    fin = np.isfinite(cost)
+    greedy = float(np.where(fin[:nb], cost[:nb], np.inf).min(axis=1).sum())
+    if not np.isfinite(greedy):
+        return 0.0, 0.0
+    ap = linear_sum_assignment.SimpleLinearSumAssignment()
+    n = nb + m
+    rows, cols = np.nonzero(fin)
+    ap.add_arcs_with_cost(rows.tolist(), cols.tolist(),
+                          np.floor(cost[rows, cols] * scale).astype(np.int64).tolist())
+    if ap.solve() != ap.OPTIMAL or n == 0:
+        return greedy, greedy
+    return max(float(ap.optimal_cost()) / scale, 0.0), greedy
+
+
 def cmax_bounds(inst: Instance) -> dict[str, float]:
     """The C_max lower bounds by name (module docstring); each is valid on its own."""
     td, es, q, loads = _data(inst)
@@ -52,10 +100,17 @@ def cmax_bounds(inst: Instance) -> dict[str, float]:
     if inst.n_tasks:
         out["chain"] = float((es + td.duration + q).max())
     best = 0.0
+    best_ap = 0.0
     for ld in loads:
         if len(ld.tasks):
-            best = max(best, ld.cmax_bound() + float(q[ld.tasks].min()))
+            tail = float(q[ld.tasks].min())
+            best = max(best, ld.cmax_bound() + tail)
+            ap, cheapest = head_transfer_assignment(inst, ld.skill, td)
+            if ap > cheapest:
+                best_ap = max(best_ap, (ld.ready_sum + float(ld.busy.sum()) - cheapest + ap)
+                              / ld.n_agents + tail)
     out["skill"] = best
+    out["skill_assignment"] = max(best, best_ap)
     return out
 
 
