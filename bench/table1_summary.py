@@ -1,0 +1,147 @@
+"""Table 1 beside the paper, cell by cell, with a reading of which claims hold (a study).
+
+Usage::
+
+    python -m matap.bench.table1_summary [--results reports/table1/results.csv]
+        [--out reports/table1/summary.md]
+
+Reads the rows ``matap bench table1`` wrote (any subset: the counts say how many instances each
+cell has) and writes one table per objective: for every set of the paper's grid, the paper's
+rule (LPT for C_max, SPT for C_sum) and policy beside ours: the rule in its three readings,
+greedy, ls and the policy, as the mean change against ``fcfs`` (insertion reading) over the
+instances where both ran. Then a reading computed from those numbers: which of the paper's
+claims hold on this generator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from matap.bench.presets import PAPER_TABLE1
+
+RULE = {"cmax": "lpt", "csum": "spt"}
+NEAR = 1.5  # points: "lands on the paper's figure"
+
+
+def _set_of(instance: str) -> tuple[int, tuple[int, ...]] | None:
+    """(tickets, agents) of a table1 instance name ``dc-40t[-a4x4x2x1]-s60021``."""
+    parts = instance.split("-")
+    try:
+        tickets = int(parts[1].rstrip("t"))
+    except (IndexError, ValueError):
+        return None
+    agents = (8, 8, 3, 2)
+    for p in parts[2:]:
+        if p.startswith("a") and "x" in p:
+            agents = tuple(int(x) for x in p[1:].split("x"))
+    return tickets, agents
+
+
+def changes(rows: list[dict[str, str]]) -> dict[tuple, dict[str, dict[str, list[float]]]]:
+    """set -> objective -> method -> per-instance change (%) against fcfs."""
+    val: dict[tuple, float] = {}
+    for r in rows:
+        if r.get("status") in ("feasible", "optimal") and r.get("value"):
+            val[(r["instance"], r["method"], r["objective"])] = float(r["value"])
+    out: dict[tuple, dict[str, dict[str, list[float]]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(list)))
+    for (inst, m, obj), v in val.items():
+        f = val.get((inst, "fcfs", obj))
+        key = _set_of(inst)
+        if f is None or key is None:
+            continue
+        out[key][obj][m].append(100.0 * (v - f) / f)
+    return out
+
+
+def _cell(xs: list[float] | None, n_full: int) -> str:
+    if not xs:
+        return "-"
+    s = f"{np.mean(xs):+.2f}%"
+    return s if len(xs) == n_full else f"{s} (n={len(xs)})"
+
+
+def main(argv: list[str] | None = None) -> int:
+    from matap.bench.header import command_line, report_header
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--results", default="reports/table1/results.csv")
+    ap.add_argument("--out", default="reports/table1/summary.md")
+    args = ap.parse_args(argv)
+    with open(args.results, newline="") as f:
+        rows = list(csv.DictReader(f))
+    ch = changes(rows)
+    n_inst = {k: len({r["instance"] for r in rows if _set_of(r["instance"]) == k}) for k in ch}
+    lines = report_header("Table 1 beside the paper",
+                          command_line(None if argv is None else
+                                       ["python", "-m", "matap.bench.table1_summary", *argv]))
+    lines += [f"From `{args.results}`. Mean change against `fcfs` (the paper's reading: idle-gap "
+              "insertion) per instance, then averaged; (n=K) where a cell has fewer instances "
+              "than its set. Paper: Table 1 (its policy column is the best of its sampled "
+              "solutions; ours is the shipped checkpoint, greedy decoding).", ""]
+    keys = [k for k in PAPER_TABLE1 if k in ch]
+    verdict: dict[str, list] = defaultdict(list)
+    for obj in ("cmax", "csum"):
+        rule = RULE[obj]
+        pi = (0, 1) if obj == "cmax" else (2, 3)
+        lines += [f"## {obj}", "",
+                  f"| tickets | agents | instances | paper {rule.upper()} | ours {rule} (insert) "
+                  f"| {rule}-append | {rule}-nd | greedy | ls | paper policy | ours policy |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for k in keys:
+            c = ch[k][obj]
+            pap = PAPER_TABLE1[k]
+            n = n_inst[k]
+            lines.append(
+                f"| {k[0]} | {'/'.join(map(str, k[1]))} | {n} | {pap[pi[0]]:+.2f}% "
+                f"| {_cell(c.get(rule), n)} | {_cell(c.get(rule + '-append'), n)} "
+                f"| {_cell(c.get(rule + '-nd'), n)} | {_cell(c.get('greedy'), n)} "
+                f"| {_cell(c.get('ls'), n)} | {pap[pi[1]]:+.2f}% | {_cell(c.get('policy'), n)} |")
+            mean = {m: float(np.mean(v)) for m, v in c.items() if v}
+            if rule in mean:
+                verdict[f"rule_near_{obj}"].append(abs(mean[rule] - pap[pi[0]]) <= NEAR)
+                verdict[f"rule_gains_{obj}"].append(mean[rule] < 0)
+            if "policy" in mean and rule in mean:
+                verdict[f"policy_beats_rule_{obj}"].append(mean["policy"] < mean[rule])
+                verdict[f"policy_near_{obj}"].append(abs(mean["policy"] - pap[pi[1]]) <= NEAR)
+                verdict[f"policy_beats_greedy_{obj}"].append(
+                    "greedy" in mean and mean["policy"] < mean["greedy"])
+                best_rule = min(mean.get(r, np.inf) for r in (rule, rule + "-nd"))
+                verdict[f"policy_beats_best_reading_{obj}"].append(mean["policy"] < best_rule)
+            if "ls" in mean:
+                verdict[f"ls_best_{obj}"].append(mean["ls"] <= min(mean.values()) + 1e-9)
+        lines.append("")
+
+    def frac(key: str) -> str:
+        v = verdict.get(key, [])
+        return f"{sum(v)} of {len(v)} sets" if v else "no set yet"
+
+    lines += ["## Reading (computed from the tables above)", ""]
+    for obj in ("cmax", "csum"):
+        rule = RULE[obj].upper()
+        lines += [
+            f"- **{obj}, the rule.** {rule} (insertion) improves on FCFS in "
+            f"{frac('rule_gains_' + obj)} and lands within {NEAR} points of the paper's figure in "
+            f"{frac('rule_near_' + obj)}. The generator was calibrated on the 40-ticket, 8/8/3/2 "
+            "set only (docs/datacenter.md); the other sets test how far that calibration carries.",
+            f"- **{obj}, the policy.** The shipped policy beats {rule} (insertion) in "
+            f"{frac('policy_beats_rule_' + obj)}, the best of {rule}'s insertion and non-delay "
+            f"readings in {frac('policy_beats_best_reading_' + obj)}, and greedy in "
+            f"{frac('policy_beats_greedy_' + obj)}; its change against FCFS is within {NEAR} "
+            f"points of the paper's in {frac('policy_near_' + obj)}.",
+            f"- **{obj}, ls** (100 iterations from the best of the rules and greedy) is the best "
+            f"method of its row in {frac('ls_best_' + obj)}.",
+        ]
+    lines.append("")
+    Path(args.out).write_text("\n".join(lines) + "\n")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
