@@ -532,3 +532,32 @@ def test_bench_config_options_give_iteration_mode_rows(insts: Path, tmp_path: Pa
          "options": {"fcfs": {"iterations": 5}}}]})
     assert_one_line_error(matap("bench", "bad.json", "--out", "c", "--no-progress", cwd=tmp_path),
                           "iterations")
+
+
+@pytest.mark.parametrize("method", ["fcfs", "greedy", "ls", "cpsat", "mip", "mip-highs"])
+def test_every_method_handles_the_largest_time_values(method: str):
+    """Times up to the documented maximum (1e9): every method's plan is feasible, no better than
+    the exhaustive optimum, and its bound no higher (the evaluator and enum are the oracles)."""
+    from matap import methods
+    from matap.formulations import enum
+    from matap.instance import MAX_TIME, Instance
+    from matap.plan import evaluate
+
+    d = base_doc()
+    for t in d["tasks"]:
+        t["duration"] = MAX_TIME - 7.25
+    d["agents"][1]["ready"] = MAX_TIME
+    d["transfer"]["DR"][0][1] = MAX_TIME
+    d["initial_transfer"]["HW0"][2] = MAX_TIME
+    inst = Instance.from_dict(d)
+    opts = {"iterations": 50} if method == "ls" else {}
+    for obj in ("cmax", "csum"):
+        opt = enum.solve(inst, obj)
+        assert opt.status == "optimal"
+        r = methods.solve(method, inst, obj, time_limit=60, **opts)
+        assert r.plan is not None and evaluate(inst, r.plan).feasible
+        assert r.value >= opt.value * (1 - 1e-12)
+        if r.bound is not None:
+            assert r.bound <= opt.value * (1 + 1e-12)
+        if r.status == "optimal":
+            assert r.value == pytest.approx(opt.value, rel=1e-12)
