@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from matap.commands._common import int_range, seed_arg, time_limit_arg
+from matap.commands._common import int_range, seed_arg, tickets_arg, time_limit_arg
 from matap.errors import MatapInputError
 from matap.instance import Instance
 
@@ -91,8 +91,8 @@ def _config(path: Path) -> P.Preset:
         doc = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, ValueError) as e:
         raise MatapInputError(f"config: cannot read {str(path)!r} as JSON ({e})") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("parts"), list):
-        raise MatapInputError("config: expected an object with a list 'parts'")
+    if not isinstance(doc, dict) or not isinstance(doc.get("parts"), list) or not doc["parts"]:
+        raise MatapInputError("config: expected an object with a non-empty list 'parts'")
     _no_extra(doc, _CONFIG_KEYS, "config")
     parts = []
     for k, p in enumerate(doc["parts"]):
@@ -143,7 +143,9 @@ def _config(path: Path) -> P.Preset:
                     raise MatapInputError(f"{where}.generate.{key}: expected an integer >= {lo}, "
                                           f"got {v!r}")
                 nums[key] = v
-            seed_arg(f"{where}.generate.seed", nums["seed"])
+            seed_arg(f"{where}.generate.seed", nums["seed"] + nums["count"] - 1)
+            tickets_arg(f"{where}.generate.tickets", nums["tickets"])
+            int_range(f"{where}.generate.count", nums["count"], 1, 100000)
             s = P.InstanceSet(f"cfg-{k}", nums["tickets"], tuple(agents.items()), nums["count"],
                               nums["seed"])
         elif "instances" in p:
@@ -248,11 +250,13 @@ def run(args) -> int:
 
     workers = args.workers or (1 if args.instances else min(2, os.cpu_count() or 1))
     redo = frozenset(_methods(args.redo) or []) if getattr(args, "redo", None) else frozenset()
+    # every instance read before the output folder is touched: a bad file leaves nothing behind
+    loaded = [{k: _load_instance(p) for k, p in spec[1].items()} for spec in blocks_spec]
     with Runner(out, workers=workers, scheduler=args.scheduler,
                 progress=not args.no_progress, redo=redo) as runner:
         blocks = []
-        for label, files, ms, objs, tl, mlims, opts in blocks_spec:
-            instances = {k: Instance.load(p) for k, p in files.items()}
+        for (label, _files, ms, objs, tl, mlims, opts), instances in zip(blocks_spec, loaded,
+                                                                        strict=True):
             lim = dict(mlims)
             jobs = []
             for k in instances:
@@ -290,6 +294,15 @@ def run(args) -> int:
         sys.stderr.write(f"matap bench: error: {hopeless[0]}\n")
         return 1
     return 0
+
+
+def _load_instance(path: Path) -> Instance:
+    """``Instance.load``, with the file named in the error (bench reads many files)."""
+    try:
+        return Instance.load(path)
+    except MatapInputError as e:
+        msg = str(e)
+        raise MatapInputError(msg if str(path) in msg else f"{path}: {msg}") from None
 
 
 def failure_notes(rows: list[dict[str, str]]) -> tuple[list[str], list[str]]:

@@ -412,6 +412,10 @@ _BAD = [
     ("solve i.json --method gredy --objective cmax", "gredy"),
     ("gantt i.json i.json --out g.png", "i.json"),
     ("bench table2 --limit-instances 0 --out bb --no-progress", "--limit-instances"),
+    ("bench --instances badinst --out bb --no-progress", "x.json"),
+    ("bench cfg-empty.json --out bb --no-progress", "parts"),
+    ("bench cfg-huge.json --out bb --no-progress", "tickets"),
+    ("generate --tickets 3 --stagger 1e300 --out st.json", "--stagger"),
     ("bench cfg-key.json --out bb --no-progress", "objectivs"),
     ("bench cfg-method.json --out bb --no-progress", "gredy"),
 ]
@@ -431,6 +435,11 @@ def bad_inputs(tmp_path_factory) -> Path:
                              "NODE_COORD_SECTION\n1 0 0\n2 1 1\n3 2 2\nEOF\n")
     part = {"label": "x", "instances": "inst", "methods": ["fcfs"]}
     _write(d / "cfg-key.json", {"parts": [{**part, "objectivs": ["cmax"]}]})
+    _write(d / "cfg-empty.json", {"parts": []})
+    _write(d / "cfg-huge.json", {"parts": [{"generate": {"tickets": 2000000}, "methods": ["fcfs"]}]})
+    (d / "badinst").mkdir()
+    _write(d / "badinst" / "a.json", base_doc())
+    (d / "badinst" / "x.json").write_text(_instance_text_with_duration("1e300"))
     _write(d / "cfg-method.json", {"parts": [{**part, "methods": ["gredy"]}]})
     return d
 

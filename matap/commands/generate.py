@@ -56,6 +56,10 @@ def run(args) -> int:
         raise MatapInputError(f"--count: must be >= 1, got {args.count}")
     if not (args.stagger >= 0 and args.stagger < float("inf")):
         raise MatapInputError(f"--stagger: must be a number >= 0, got {args.stagger}")
+    from matap.instance import MAX_TIME
+
+    if args.stagger > MAX_TIME / 2:  # ready times stay below the largest time value
+        raise MatapInputError(f"--stagger: at most {MAX_TIME / 2:g}, got {args.stagger}")
     agents = parse_agents(args.agents)
     params = parse_profile(args.profile)
     if args.mix is not None:
