@@ -181,7 +181,9 @@ def write_report(out: Path, blocks: list[Block], *, title: str, command: str,
         if g:
             lines += ["## Gantt chart", "", g[1], "", f"![Gantt chart]({g[0]})", ""]
     path = out / "report.md"
-    path.write_text("\n".join(lines))
+    from matap.jsonio import atomic_write
+
+    atomic_write(path, "\n".join(lines).encode("utf-8"))  # whole or nothing, even if killed
     return path
 
 
@@ -284,7 +286,9 @@ def _charts(out: Path, rows: list[dict[str, str]]) -> list[tuple[str, str]]:
             fig.legend(handles, labels, loc="center right", title="method", frameon=False)
             fig.tight_layout(rect=(0, 0, 1 - 1.4 / (5.2 * n_panels + 1.6), 1))
             name = f"chart-{obj}.png"
-            fig.savefig(out / name, dpi=110)
+            from matap.jsonio import save_figure
+
+            save_figure(fig, out / name, dpi=110)
             plt.close(fig)
         what = "gap to the best bound" if use_gap else "change against FCFS" if has_left else ""
         made.append((name, f"{obj}: {what + ' and ' if what else ''}time against size"))
