@@ -27,6 +27,7 @@ from typing import Any
 
 from matap.errors import MatapInputError
 from matap.instance import Instance
+from matap.interrupts import kill_tree
 
 COLUMNS = ["instance", "method", "objective", "value", "bound", "status", "time_s",
            "n_tasks", "n_agents", "time_limit", "seed", "error", "options", "mode", "end"]
@@ -315,27 +316,6 @@ def die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _kill_tree(pid: int) -> None:
-    """SIGKILL ``pid`` and its descendants (Linux: found through /proc; else ``pid`` only)."""
-    import signal
-
-    todo, seen = [pid], []
-    while todo:
-        p = todo.pop()
-        seen.append(p)
-        try:
-            for task in os.listdir(f"/proc/{p}/task"):
-                with open(f"/proc/{p}/task/{task}/children") as f:
-                    todo += [int(c) for c in f.read().split()]
-        except OSError:
-            pass
-    for p in reversed(seen):
-        try:
-            os.kill(p, signal.SIGKILL)
-        except OSError:
-            pass
-
-
 def pool_map(fn, arg_tuples: list[tuple], workers: int) -> Iterator:
     """``fn(*args)`` for each tuple in a process pool, results in completion order, with at most
     2 jobs per worker queued (so an interrupt loses little).
@@ -368,7 +348,7 @@ def pool_map(fn, arg_tuples: list[tuple], workers: int) -> Iterator:
         else:
             procs = list(getattr(pool, "_processes", {}) or {})  # private, but the only handle
             for pid in procs:
-                _kill_tree(pid)
+                kill_tree(pid)
             pool.shutdown(wait=False, cancel_futures=True)
 
 

@@ -496,7 +496,13 @@ def _run_cbc(m: MipModel, time_limit: float | None, seed: int, threads: int | No
         opts = [f"randomSeed {seed + 1}", "randomCbcSeed", str(seed + 1)]
         sol = cbc_solver(msg=False, timeLimit=time_limit, logPath=log_path, warmStart=warm,
                          threads=threads, gapRel=0.0, gapAbs=1e-7, options=opts[:1])
-        m.prob.solve(sol)
+        try:
+            m.prob.solve(sol)
+        except KeyboardInterrupt:  # Ctrl-C to this process only: CBC must not run on alone
+            from matap.interrupts import kill_tree
+
+            kill_tree(os.getpid(), include_self=False)
+            raise
         try:
             with open(log_path) as f:
                 return f.read()

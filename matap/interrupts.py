@@ -9,6 +9,8 @@ main thread waits, so that Ctrl-C reaches Python as ``KeyboardInterrupt``: the s
 
 from __future__ import annotations
 
+import os
+import signal
 import threading
 from typing import Any
 
@@ -39,3 +41,30 @@ def cpsat_solve(solver: Any, model: Any) -> Any:
     if "error" in box:
         raise box["error"]
     return box["status"]
+
+
+def descendants(pid: int) -> list[int]:
+    """The pids of the processes below ``pid`` (Linux: read from /proc; elsewhere none)."""
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            for task in os.listdir(f"/proc/{p}/task"):
+                with open(f"/proc/{p}/task/{task}/children") as f:
+                    kids = [int(c) for c in f.read().split()]
+                out += kids
+                todo += kids
+        except OSError:
+            pass
+    return out
+
+
+def kill_tree(pid: int, *, include_self: bool = True) -> None:
+    """SIGKILL the processes below ``pid`` (and ``pid`` itself unless ``include_self`` is
+    false), deepest first."""
+    procs = ([pid] if include_self else []) + descendants(pid)
+    for p in reversed(procs):
+        try:
+            os.kill(p, signal.SIGKILL)
+        except OSError:
+            pass

@@ -234,6 +234,30 @@ def test_ctrl_c_during_bench_stores_no_row_for_the_interrupted_job(tmp_path: Pat
     assert not (tmp_path / "b" / "plans" / "big.cpsat.csum.json").exists()
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_to_the_process_alone_stops_cbc_too(tmp_path: Path):
+    """SIGINT to matap only (not its group) while CBC runs: exit 130, and CBC does not run on."""
+    import signal
+
+    from matap.interrupts import descendants
+
+    _big_instance(tmp_path / "big.json")
+    p = driver(["solve", "big.json", "--method", "mip", "--objective", "csum", "--time-limit",
+                "300"], tmp_path)
+    kids: list[int] = []
+
+    def cbc_started() -> bool:
+        kids[:] = descendants(p.pid)
+        return bool(kids)
+
+    wait_for(cbc_started, "CBC to start")
+    os.kill(p.pid, signal.SIGINT)
+    out, err = p.communicate(timeout=TIMEOUT)
+    assert p.returncode == 130, (p.returncode, err)
+    assert len(err.strip().splitlines()) == 1 and "interrupted" in err
+    wait_for(lambda: not any(_alive(k) for k in kids), "CBC to end")
+
+
 def test_sigterm_during_a_solve_exits_143_with_one_line(tmp_path: Path):
     import signal
 
