@@ -114,6 +114,59 @@ def cmax_bounds(inst: Instance) -> dict[str, float]:
     return out
 
 
+def _anchors(inst: Instance, td: TimeData, in_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For every task u outside skill s's tasks: the nearest task v of s before it along the
+    precedence links (any skill), and the lag L with z_u >= z_v + L (each link p -> q adds the
+    cheapest transfer of its skill plus delta_q); anchor -1 where none."""
+    T, S = inst.n_tasks, inst.n_skills
+    anchor = np.full(T, -1, dtype=np.int64)
+    lag = np.zeros(T)
+    link = np.full((S, T), np.inf)  # cheapest transfer on the s-link into q
+    for s in range(S):
+        ags = inst.agents_of_skill[s].tolist()
+        for q in np.flatnonzero(inst.pred[s] >= 0).tolist():
+            p = int(inst.pred[s, q])
+            link[s, q] = min(td.trans[a][p, q] for a in ags) if ags else 0.0
+    for u in arc_order(inst):
+        if in_s[u]:
+            continue
+        best = None
+        for s in range(S):
+            p = int(inst.pred[s, u])
+            if p < 0:
+                continue
+            d = link[s, u] + td.duration[u]
+            if in_s[p]:
+                cand = (p, d)
+            elif anchor[p] >= 0:
+                cand = (int(anchor[p]), lag[p] + d)
+            else:
+                continue
+            if best is None or cand[1] > best[1]:
+                best = cand
+        if best is not None:
+            anchor[u], lag[u] = best
+    return anchor, lag
+
+
+def arc_order(inst: Instance) -> list[int]:
+    """Tasks in an order compatible with every precedence chain."""
+    from matap.graph import topological_order
+
+    return list(topological_order(inst.succ, inst.pred, depth_first=True))
+
+
+def weighted_parallel_bound(w: np.ndarray, p: np.ndarray, m: int) -> float:
+    """A lower bound on min sum w_j C_j on m identical machines from time 0: Smith's rule on
+    one machine m times faster plus (m-1)/(2m) sum w_j p_j (Eastman, Even and Isaacs 1964;
+    exact for m = 1)."""
+    if not len(w):
+        return 0.0
+    order = np.argsort(-(w / np.maximum(p, 1e-12)), kind="stable")
+    wspt = float((w[order] * np.cumsum(p[order])).sum())
+    return wspt / m + (m - 1) / (2 * m) * float((w * p).sum())
+
+
 def csum_bounds(inst: Instance) -> dict[str, float]:
     """The C_sum lower bounds by name (module docstring); each is valid on its own."""
     td, es, _q, loads = _data(inst)
@@ -121,11 +174,27 @@ def csum_bounds(inst: Instance) -> dict[str, float]:
     low = es + td.duration
     out = {"earliest": float(low.sum()) + const}
     best = 0.0
+    best_w = 0.0
     for ld in loads:
         rest = np.ones(inst.n_tasks, dtype=bool)
         rest[ld.tasks] = False
         best = max(best, ld.csum_bound() + float(low[rest].sum()) + const)
+        # tasks after a task v of s along the links end no earlier than z_v plus the lag:
+        # sum z >= sum over s's tasks of w_v z_v + lags + the other tasks' earliest ends
+        anchor, lag = _anchors(inst, td, ~rest)
+        pos = {int(t): k for k, t in enumerate(ld.tasks.tolist())}
+        w = np.ones(len(ld.tasks))
+        extra = 0.0
+        for u in np.flatnonzero(rest).tolist():
+            if anchor[u] >= 0:
+                w[pos[int(anchor[u])]] += 1
+                extra += float(lag[u])
+            else:
+                extra += float(low[u])
+        wb = weighted_parallel_bound(w, ld.busy, ld.n_agents) + float(w.sum()) * ld.ready_min
+        best_w = max(best_w, wb + extra + const)
     out["skill"] = best
+    out["skill_weighted"] = best_w
     return out
 
 
