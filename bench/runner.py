@@ -14,7 +14,6 @@ come back with the result and are written here.
 
 from __future__ import annotations
 
-import csv
 import os
 import time
 import traceback
@@ -122,16 +121,18 @@ def read_results(path: Path) -> list[dict[str, str]]:
     """The complete rows of an existing ``results.csv`` (torn or damaged rows left out)."""
     if not Path(path).exists():
         return []
-    with Path(path).open(newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader, None) or []
-        rows = []
-        for fields in reader:
-            if len(fields) != len(header):
-                continue
-            r = dict(zip(header, fields, strict=True))
-            if ("end" not in r or r["end"] == "ok") and _valid_row(r):
-                rows.append(r)
+    from .store import parse_line
+
+    lines = Path(path).read_text(encoding="utf-8", errors="replace").splitlines()
+    header = (parse_line(lines[0]) if lines else None) or []
+    rows = []
+    for line in lines[1:]:
+        fields = parse_line(line)
+        if fields is None or len(fields) != len(header):
+            continue
+        r = dict(zip(header, fields, strict=True))
+        if ("end" not in r or r["end"] == "ok") and _valid_row(r):
+            rows.append(r)
     return rows
 
 

@@ -148,15 +148,18 @@ class ResultStore:
             text = self.path.read_text(encoding="utf-8", errors="replace")
         except OSError as e:
             raise MatapInputError(f"cannot read {str(self.path)!r}: {e.strerror or e}") from None
-        reader = csv.reader(io.StringIO(text))
-        header = next(reader, None)
+        lines = text.splitlines()
+        header = parse_line(lines[0]) if lines else None
         if not header:
             return []
         self._header = header
         marked = END in header
         out = []
-        for fields in reader:
+        for line in lines[1:]:
             self._n_lines += 1
+            fields = parse_line(line)
+            if fields is None:
+                continue  # damaged (a NUL byte, a huge field): dropped like a torn row
             if len(fields) != len(header):
                 continue  # torn or damaged
             row = dict(zip(header, fields, strict=True))
@@ -232,6 +235,14 @@ class ResultStore:
 
     def __del__(self) -> None:
         self.close()
+
+
+def parse_line(line: str) -> list[str] | None:
+    """The fields of one CSV line (rows never span lines here); None when it cannot be read."""
+    try:
+        return next(csv.reader([line]), [])
+    except csv.Error:
+        return None
 
 
 def _cell(v: Any) -> str:

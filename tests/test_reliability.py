@@ -594,3 +594,19 @@ def test_every_method_handles_the_largest_time_values(method: str):
             assert r.bound <= opt.value * (1 + 1e-12)
         if r.status == "optimal":
             assert r.value == pytest.approx(opt.value, rel=1e-12)
+
+
+@pytest.mark.parametrize("damage", ["x\0y\n", "a," + "x" * 200_000 + "\n", "\xff\xfe,,,\n",
+                                    "instance,method,objective\n"],
+                         ids=["nul", "huge-field", "not-utf8", "short-row"])
+def test_damaged_lines_in_results_csv_are_dropped(insts: Path, tmp_path: Path, damage: str):
+    args = ("bench", "--instances", str(insts), "--methods", "fcfs", "--objective", "cmax",
+            "--out", "b", "--no-progress", "--no-gantt")
+    assert matap(*args, cwd=tmp_path).returncode == 0
+    p = tmp_path / "b" / "results.csv"
+    good = _csv_rows(p)
+    with p.open("a", encoding="utf-8", errors="surrogateescape") as f:
+        f.write(damage)
+    r = matap(*args, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert _csv_rows(p) == good
