@@ -610,3 +610,20 @@ def test_damaged_lines_in_results_csv_are_dropped(insts: Path, tmp_path: Path, d
     r = matap(*args, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert _csv_rows(p) == good
+
+
+def test_results_written_before_the_commit_column_are_kept(insts: Path, tmp_path: Path):
+    """A results.csv in the earlier layout (no options/mode/end): complete rows are kept (not
+    recomputed), a torn one is recomputed."""
+    old = ("instance,method,objective,value,bound,status,time_s,n_tasks,n_agents,time_limit,seed,"
+           "error\n"
+           "s0,fcfs,cmax,12345.5,,feasible,0.5,9,6,,0,\n"
+           "s1,fcfs,cmax,99")
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "results.csv").write_text(old)
+    r = matap("bench", "--instances", str(insts), "--methods", "fcfs", "--objective", "cmax",
+              "--out", "b", "--no-progress", "--no-gantt", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = {x["instance"]: x for x in _csv_rows(tmp_path / "b" / "results.csv")}
+    assert rows["s0"]["value"] == "12345.5"  # kept as it was
+    assert rows["s1"]["value"] != "99" and rows["s1"]["end"] == "ok"  # recomputed
