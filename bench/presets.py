@@ -13,7 +13,8 @@ from pathlib import Path
 
 from matap.errors import MatapInputError
 
-RULES = ["fcfs", "spt", "lpt", "greedy", "ls"]
+#: the fast methods every preset runs (the paper's rules, greedy, local search)
+FAST_METHODS = ["fcfs", "spt", "lpt", "greedy", "ls"]
 #: the three readings of the paper's rules (heuristics/rules.py, docs/heuristics.md)
 READINGS = ["fcfs", "spt", "lpt", "fcfs-append", "spt-append", "lpt-append",
             "fcfs-nd", "spt-nd", "lpt-nd"]
@@ -110,7 +111,7 @@ def _policy_available() -> bool:
 
 
 def _constructive() -> tuple[str, ...]:
-    return tuple(RULES + (["policy"] if _policy_available() else []))
+    return tuple(FAST_METHODS + (["policy"] if _policy_available() else []))
 
 
 def default() -> Preset:
