@@ -421,8 +421,10 @@ def _solve(inst: Instance, objective: str, solver: str, *, time_limit: float | N
         bound, solver_obj, result_line = _cbc_bound(log)
         extra["cbc_result"] = result_line
     else:
-        sol = pulp.HiGHS(msg=msg, timeLimit=remaining, threads=threads, gapRel=0.0,
-                         gapAbs=1e-7, random_seed=int(seed))
+        from matap.interrupts import highs_solver
+
+        sol = highs_solver(msg=msg, timeLimit=remaining, threads=threads, gapRel=0.0,
+                           gapAbs=1e-7, random_seed=int(seed))  # Ctrl-C: stops at once
         with C.quiet_stdout(not msg):
             m.prob.solve(sol)
         h = m.prob.solverModel

@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
+from collections.abc import Callable
 from typing import Any
 
 
@@ -19,28 +20,49 @@ def cpsat_solve(solver: Any, model: Any) -> Any:
     """``solver.Solve(model)``, except that Ctrl-C raises ``KeyboardInterrupt`` (after stopping
     the search) instead of returning the interrupted search's status."""
     solver.parameters.catch_sigint_signal = False
+    return run_cancellable(lambda: solver.Solve(model), solver.StopSearch)
+
+
+def run_cancellable(run: Callable[[], Any], cancel: Callable[[], Any]) -> Any:
+    """``run()`` in a helper thread while this (main) thread waits; on Ctrl-C, ``cancel()``
+    stops the solver, the helper is joined and ``KeyboardInterrupt`` is raised again. Outside
+    the main thread (where no signal arrives) ``run()`` is simply called."""
     if threading.current_thread() is not threading.main_thread():
-        return solver.Solve(model)  # signals reach the main thread only
+        return run()
     box: dict[str, Any] = {}
 
     def work() -> None:
         try:
-            box["status"] = solver.Solve(model)
+            box["value"] = run()
         except BaseException as e:  # re-raised in the caller's thread
             box["error"] = e
 
-    t = threading.Thread(target=work, name="cpsat-solve", daemon=True)
+    t = threading.Thread(target=work, name="matap-solve", daemon=True)
     t.start()
     try:
         while t.is_alive():
             t.join(0.2)
     except KeyboardInterrupt:
-        solver.StopSearch()
+        cancel()
         t.join()
         raise
     if "error" in box:
         raise box["error"]
-    return box["status"]
+    return box["value"]
+
+
+def highs_solver(**kw: Any) -> Any:
+    """``pulp.HiGHS(**kw)`` whose solve Ctrl-C interrupts at once (``cancelSolve``) and raises
+    ``KeyboardInterrupt``, instead of running on to the time limit (or, with highspy's own
+    handler, returning the cut-short result)."""
+    import pulp
+
+    class _HiGHS(pulp.HiGHS):  # type: ignore[misc, valid-type]
+        def callSolver(self, lp: Any) -> None:
+            h = lp.solverModel
+            run_cancellable(h.run, h.cancelSolve)
+
+    return _HiGHS(**kw)
 
 
 def descendants(pid: int) -> list[int]:

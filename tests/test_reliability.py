@@ -143,6 +143,12 @@ if {cpsat_marker!r}:
         Path({cpsat_marker!r}).write_text("")
         return real(self, *a, **k)
     cp_model.CpSolver.Solve = marked
+    import highspy
+    real_run = highspy.Highs.run
+    def marked_run(self, *a, **k):
+        Path({cpsat_marker!r}).write_text("")
+        return real_run(self, *a, **k)
+    highspy.Highs.run = marked_run
 from matap.cli import main
 sys.exit(main(sys.argv[1:]))
 """
@@ -211,6 +217,23 @@ def test_ctrl_c_during_cpsat_solve_exits_130_and_returns_no_result(tmp_path: Pat
     assert p.returncode == 130, (p.returncode, err)
     assert len(err.strip().splitlines()) == 1 and "interrupted" in err
     assert out == "" and not (tmp_path / "plan.json").exists()
+
+
+def test_ctrl_c_during_a_highs_solve_stops_it_at_once(tmp_path: Path):
+    """HiGHS ran on to its time limit after Ctrl-C: now it is cancelled (the verdict is the exit
+    status and the one line; the 300 s limit only bounds the test)."""
+    import signal
+
+    _big_instance(tmp_path / "big.json")
+    marker = tmp_path / "solving"
+    p = driver(["solve", "big.json", "--method", "mip-highs", "--objective", "csum",
+                "--time-limit", "300", "--out", "plan.json"], tmp_path, cpsat_marker=str(marker))
+    wait_for(marker.exists, "the HiGHS solve to start")
+    os.killpg(p.pid, signal.SIGINT)
+    out, err = p.communicate(timeout=TIMEOUT)
+    assert p.returncode == 130, (p.returncode, err)
+    assert len(err.strip().splitlines()) == 1 and "interrupted" in err
+    assert not (tmp_path / "plan.json").exists()
 
 
 @pytest.mark.parametrize("workers", ["1", "2"])
