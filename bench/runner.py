@@ -347,10 +347,19 @@ def pool_map(fn, arg_tuples: list[tuple], workers: int) -> Iterator:
         if finished_ok:
             pool.shutdown(wait=True)
         else:
-            procs = list(getattr(pool, "_processes", {}) or {})  # private, but the only handle
-            for pid in procs:
-                kill_tree(pid)
-            pool.shutdown(wait=False, cancel_futures=True)
+            import signal
+            import threading
+
+            main = threading.current_thread() is threading.main_thread()
+            old_int = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+            try:  # a second Ctrl-C must not cut the clean-up short
+                procs = list(getattr(pool, "_processes", {}) or {})  # private, the only handle
+                for pid in procs:
+                    kill_tree(pid)
+                pool.shutdown(wait=False, cancel_futures=True)
+            finally:
+                if main:
+                    signal.signal(signal.SIGINT, old_int)
 
 
 def _dask_execute(scheduler: Any, todo: list[Job], instances: dict[str, Instance]):

@@ -73,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
 
     command = "matap"
     prev = _terminate_as_interrupt(signal)
+    prev_int = signal.getsignal(signal.SIGINT) if prev is not None else None
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -115,11 +116,18 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if prev is not None:
             signal.signal(signal.SIGTERM, prev)
+            if prev_int is not None:
+                signal.signal(signal.SIGINT, prev_int)
 
 
 def _interrupted(command: str, e: KeyboardInterrupt) -> int:
-    """The one line and the status of an interrupt."""
+    """The one line and the status of an interrupt (a second Ctrl-C meanwhile is ignored)."""
     import gc
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     e.__traceback__ = None
     del e
