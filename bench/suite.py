@@ -210,9 +210,18 @@ def run(args) -> int:
 
     command = getattr(args, "command_line", None) or command_line()  # exactly what ran
     if args.preset == "table2":  # simulation under uncertainty (bench/table2.py)
+        from .store import lock_folder, unlock_folder
         from .table2 import run as run_table2
 
-        return run_table2(args)
+        t2_out = Path(args.out or "reports/table2")
+        if t2_out.exists() and not t2_out.is_dir():
+            raise MatapInputError(f"--out: {str(t2_out)!r} is a file, not a folder")
+        t2_out.mkdir(parents=True, exist_ok=True)
+        key = lock_folder(t2_out)  # one run per output folder, as for every bench
+        try:
+            return run_table2(args)
+        finally:
+            unlock_folder(key)
     if args.instances:
         files = _load_dir(Path(args.instances))
         preset = P.Preset("custom", f"instances of {args.instances}", ())

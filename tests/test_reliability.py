@@ -650,3 +650,23 @@ def test_results_written_before_the_commit_column_are_kept(insts: Path, tmp_path
     rows = {x["instance"]: x for x in _csv_rows(tmp_path / "b" / "results.csv")}
     assert rows["s0"]["value"] == "12345.5"  # kept as it was
     assert rows["s1"]["value"] != "99" and rows["s1"]["end"] == "ok"  # recomputed
+
+
+@pytest.mark.parametrize("preset", ["table2", "default"])
+def test_every_bench_preset_refuses_a_locked_folder(tmp_path: Path, preset: str):
+    """Another process holds the folder (ResultStore's lock): any bench into it is refused
+    with the holder's pid, before any job runs."""
+    code = ("import sys, time; from pathlib import Path; from matap.bench.store import lock_folder;"
+            "lock_folder(Path(sys.argv[1])); print('locked', flush=True); time.sleep(120)")
+    (tmp_path / "b").mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "b")],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        r = matap("bench", preset, "--out", "b", "--limit-instances", "1", "--no-progress",
+                  "--instance-cache", "cache", cwd=tmp_path)
+        assert_one_line_error(r, str(holder.pid))
+        assert sorted(p.name for p in (tmp_path / "b").iterdir()) == [".lock"]
+    finally:
+        holder.kill()
+        holder.wait()
