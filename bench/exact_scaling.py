@@ -66,12 +66,16 @@ def gap_pct(value: float | None, bound: float | None) -> float | None:
     return max(0.0, 100.0 * (value - bound) / value)
 
 
+PROFILE = "spec"  # the generator profile of the report's instances (pinned: rows stay comparable)
+
+
 def run_one(n: int, seed: int, method: str, objective: str, time_limit: float,
-            workers: int | None) -> dict[str, Any]:
+            workers: int | None, profile: str = PROFILE) -> dict[str, Any]:
     from matap import datacenter
     from matap import methods as registry
 
-    inst = datacenter.generate(n, agents=dict(AGENTS), seed=seed)
+    inst = datacenter.generate(n, agents=dict(AGENTS), seed=seed,
+                               params=datacenter.profile(profile))
     opts: dict[str, Any] = {}
     if workers and method == "cpsat":
         opts["workers"] = workers
@@ -106,7 +110,7 @@ def write_report(rows: list[dict[str, str]], out: Path, *, command: str, note: s
                  sizes: list[int],
                  seeds: list[int], methods: list[str], objectives: list[str],
                  time_limit: float, stopped: dict[tuple[str, str], int],
-                 stop_after: int = 2) -> None:
+                 stop_after: int = 2, profile: str = PROFILE) -> None:
     """The markdown report of the rows so far (missing rows are named)."""
     by = {_key(r): r for r in rows}
     lines = [
@@ -117,9 +121,10 @@ def write_report(rows: list[dict[str, str]], out: Path, *, command: str, note: s
         machine_line(),
         "",
         *([note, ""] if note else []),
-        f"Instances: `matap.datacenter.generate(N, agents={AGENTS}, seed=S)` for N = "
+        f"Instances: `matap.datacenter.generate(N, agents={AGENTS}, seed=S, "
+        f"params=profile({profile!r}))` for N = "
         f"{sizes[0]}..{sizes[-1]} tickets and S in {seeds} (the same as `matap generate --tickets "
-        "N --agents DR=2,HW=2,WR=1,WS=1 --seed S`); time limit "
+        f"N --agents DR=2,HW=2,WR=1,WS=1 --seed S --profile {profile}`); time limit "
         f"{time_limit:g} s per run; `cpsat` uses all cores (`num_workers` = {os.cpu_count()}), "
         "CBC and HiGHS their defaults.",
         "",
@@ -233,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="skip larger sizes after this many consecutive sizes with no proof")
     p.add_argument("--csv", default="reports/exact-scaling.csv")
     p.add_argument("--out", default="reports/exact-scaling.md")
+    p.add_argument("--profile", default=PROFILE,
+                   help="generator profile of the instances (default spec: the report's rows)")
     p.add_argument("--note", default="", help="a line for the report header (e.g. how rows "
                    "beyond the stop rule were filled in)")
     a = p.parse_args(argv)
@@ -255,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     def report() -> None:
         write_report(rows, out, command=command, note=a.note, sizes=sizes, seeds=seeds,
                      methods=methods, objectives=objectives, time_limit=a.time_limit,
-                     stopped=stopped, stop_after=a.stop_after)
+                     stopped=stopped, stop_after=a.stop_after, profile=a.profile)
 
     new_file = not csv_path.exists()
     csv_path.parent.mkdir(parents=True, exist_ok=True)
@@ -275,7 +282,8 @@ def main(argv: list[str] | None = None) -> int:
                         else:
                             t0 = time.time()
                             r = {k: str(v) for k, v in
-                                 run_one(n, s, m, obj, a.time_limit, a.workers).items()}
+                                 run_one(n, s, m, obj, a.time_limit, a.workers,
+                                         a.profile).items()}
                             w.writerow(r)
                             f.flush()
                             rows.append(r)
