@@ -12,7 +12,9 @@ C_max (:func:`cmax_bounds`):
 * ``skill``: per skill s with m agents: every agent works its tasks one after another from its
   ready time, each task costing its duration plus the cheapest transfer into it, so the busiest
   agent ends no earlier than (sum of ready times + sum of those costs) / m; the schedule then
-  lasts at least the shortest tail of a task of s.
+  lasts at least the shortest tail of a task of s;
+* ``skill_assignment``: the same with the transfers into the block heads given by an exact
+  assignment (each head entered from a distinct block tail or initial task).
 
 C_sum (:func:`csum_bounds`):
 
@@ -20,7 +22,9 @@ C_sum (:func:`csum_bounds`):
 * ``skill``: per skill s, the sum of z_v over its tasks is at least a machine-scheduling optimum
   of its work (:meth:`SkillLoad.csum_bound`: SRPT with releases on one
   agent, shortest-first on m agents, a block (chain) version with Smith's rule), the other tasks
-  counted at their earliest completions.
+  counted at their earliest completions;
+* ``skill_weighted``: the tasks following a task of s along the links anchored to it (weights),
+  Smith's rule on the m agents.
 """
 
 from __future__ import annotations
