@@ -131,7 +131,12 @@ def atomic_write(path: str | Path, data: bytes | Callable[[Path], None]) -> Path
     OutputError
         The path cannot be written (named, with the reason).
     """
-    p = check_output_path(path)
+    p = Path(path)
+    if p.exists() and not p.is_dir() and not p.is_file():  # /dev/stdout, /dev/null, a fifo
+        return _write_through(p, data)
+    if p.is_symlink():  # replace the file the link points to, not the link
+        p = p.resolve()
+    p = check_output_path(p)
     try:
         fd, tmp_name = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=p.parent)
     except OSError as e:
@@ -154,6 +159,19 @@ def atomic_write(path: str | Path, data: bytes | Callable[[Path], None]) -> Path
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    return p
+
+
+def _write_through(p: Path, data: bytes | Callable[[Path], None]) -> Path:
+    """Write to a special file (a device, a fifo) directly: it cannot be replaced."""
+    try:
+        if callable(data):
+            data(p)
+        else:
+            with p.open("wb") as f:
+                f.write(data)
+    except OSError as e:
+        raise OutputError(p, f"cannot write ({e.strerror or e})") from None
     return p
 
 

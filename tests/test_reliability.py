@@ -670,3 +670,20 @@ def test_every_bench_preset_refuses_a_locked_folder(tmp_path: Path, preset: str)
     finally:
         holder.kill()
         holder.wait()
+
+
+@pytest.mark.skipif(not Path("/dev/null").exists(), reason="needs /dev/null")
+def test_writing_to_a_device_or_through_a_link(work: Path):
+    """Atomic writes replace regular files only: a device is written to (never replaced, even
+    as root), a symbolic link keeps pointing at the file it names."""
+    import stat
+
+    r = matap("solve", "i.json", "--method", "fcfs", "--objective", "cmax", "--out", "/dev/null",
+              cwd=work)
+    assert r.returncode == 0, r.stderr
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    (work / "link.json").symlink_to("real.json")
+    r = matap("solve", "i.json", "--method", "fcfs", "--objective", "cmax", "--out", "link.json",
+              cwd=work)
+    assert r.returncode == 0, r.stderr
+    assert (work / "link.json").is_symlink() and json.loads((work / "real.json").read_text())
