@@ -100,6 +100,17 @@ def _no_extra(d: dict, allowed: set[str], where: str) -> None:
         raise FormatError(f"{where}.{extra[0]}" if where else extra[0], "unknown key")
 
 
+def _record(x: Any, where: str, allowed: set[str], required: tuple[str, ...]) -> dict:
+    """``x`` as an entry of a list (a task, an agent, a link): an object with only ``allowed``
+    keys and every ``required`` one."""
+    _object(x, where)
+    _no_extra(x, allowed, where)
+    for k in required:
+        if k not in x:
+            raise FormatError(f"{where}.{k}", "missing")
+    return x
+
+
 def _vector(x: Any, n: int, where: str) -> np.ndarray:
     """A list of ``n`` finite numbers >= 0, as float64."""
     _list(x, where)
@@ -289,11 +300,7 @@ class Instance:
         kinds: list[str | None] = []
         for j, t in enumerate(tasks):
             w = f"tasks[{j}]"
-            _object(t, w)
-            _no_extra(t, _TASK_KEYS, w)
-            for k in ("id", "duration", "skills"):
-                if k not in t:
-                    raise FormatError(f"{w}.{k}", "missing")
+            _record(t, w, _TASK_KEYS, ("id", "duration", "skills"))
             tid = _string(t["id"], f"{w}.id")
             if tid in tidx:
                 raise FormatError(f"{w}.id", f'duplicate task id "{tid}"')
@@ -325,11 +332,7 @@ class Instance:
         next_task = np.full(A, -1, dtype=np.int64)
         for i, a in enumerate(agents):
             w = f"agents[{i}]"
-            _object(a, w)
-            _no_extra(a, _AGENT_KEYS, w)
-            for k in ("id", "skill"):
-                if k not in a:
-                    raise FormatError(f"{w}.{k}", "missing")
+            _record(a, w, _AGENT_KEYS, ("id", "skill"))
             aid = _string(a["id"], f"{w}.id")
             if aid in aidx:
                 raise FormatError(f"{w}.id", f'duplicate agent id "{aid}"')
@@ -379,8 +382,7 @@ class Instance:
         _list(prec, "precedence")
         for k, p in enumerate(prec):
             w = f"precedence[{k}]"
-            _object(p, w)
-            _no_extra(p, _PREC_KEYS, w)
+            _record(p, w, _PREC_KEYS, ())
             for key in ("skill", "before", "after"):
                 if key not in p:
                     raise FormatError(f"{w}.{key}", "missing")
