@@ -429,6 +429,7 @@ _BAD = [
     ("generate --tickets 2 --out g.json --draw afile/x.png", "afile"),
     ("bench --instances inst --out afile --no-progress", "afile"),
     ("train --objective cmax --out afile --instances 2", "afile"),
+    ("train --objective cmax --out afile/run --instances 2", "afile"),
     ("draw i.json --out x.txt", "--out"),
     # flags: one seed range, counts, time limits, addresses
     ("solve i.json --method cpsat --objective cmax --seed 2147483648", "--seed"),

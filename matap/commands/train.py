@@ -105,6 +105,9 @@ def run(args) -> int:
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     if device not in ("cpu", "cuda") or (device == "cuda" and not torch.cuda.is_available()):
         raise MatapInputError(f"--device: must be cpu or cuda (when present), got {device!r}")
+    from matap.jsonio import check_output_path
+
+    check_output_path(out / "last.pt")  # under a file, not writable: one line, before training
     cfg = TrainConfig(
         objective=args.objective, model=args.model, model_overrides=overrides,
         tickets=tickets, agents=agents, teacher=args.teacher,
