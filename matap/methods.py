@@ -169,6 +169,10 @@ def _resolve(target: str) -> tuple[SolveFunction, dict[str, Any]]:
         module = importlib.import_module(mod)
     except ModuleNotFoundError as e:
         raise MatapInputError(f"method: {target!r} is not available ({e})") from None
+    except Exception as e:  # noqa: BLE001 - a broken plug-in module: one line, not a traceback
+        msg = " ".join(str(e).split())[:200]
+        raise MatapInputError(f"method: {target!r} failed to import ({type(e).__name__}: {msg})") \
+            from None
     fn: Any = module
     for part in attr.split("."):
         fn = getattr(fn, part, None)

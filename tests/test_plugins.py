@@ -100,3 +100,10 @@ def test_installed_entry_point_plugin(tmp_path):
     assert r.returncode == 0, r.stderr
     rows = (tmp_path / "out" / "results.csv").read_text()
     assert ",first," in rows
+
+
+def test_broken_plugin_module_is_one_line(tmp_path, monkeypatch):
+    (tmp_path / "matap_broken_plugin.py").write_text("raise RuntimeError('boom')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(matap.MatapInputError, match="failed to import.*boom"):
+        matap.solve(matap.load(EXAMPLE), "matap_broken_plugin:solve", "cmax")
