@@ -130,8 +130,7 @@ def write(path: str, inst: Instance, sequences: Sequence[Sequence[int]], start: 
     if path == "-":
         sys.stdout.write(buf.getvalue())
     else:
-        p = Path(path)
-        tmp = p.with_name(p.name + ".tmp")
-        tmp.write_text(buf.getvalue())
-        tmp.replace(p)
+        from .jsonio import atomic_write
+
+        atomic_write(path, buf.getvalue().encode("utf-8"))  # whole or nothing, no *.tmp left
     return path
