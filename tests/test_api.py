@@ -219,3 +219,24 @@ def test_library_keys_become_flags_only_on_the_command_line(tmp_path, capsys):
     assert name_flag(FormatError("instance", "bad"), {"--instance"}) == "instance: bad"
     assert name_flag(MatapInputError("time_limit: bad"), {"--time-limit"}) == "--time-limit: bad"
     assert name_flag(MatapInputError("seedling: x"), {"--seed"}) == "seedling: x"
+
+
+def test_simulate_takes_solvers_and_the_registry_builds_them():
+    from matap.datacenter import generate
+    from matap.simulate import simulate
+    from matap.uncertainty import realize
+
+    est = generate(4, seed=3)
+    true = realize(est, "high", 3)
+    with pytest.raises(TypeError, match="solver"):
+        simulate(est, true, "lpt", "cmax")
+    plan, future = methods.replanning_solvers("lpt", est)
+    assert plan is not future  # the rule re-plans with whole-ticket priorities
+    assert future(est, "cmax").meta.get("method") == "lpt"
+    g_plan, g_future = methods.replanning_solvers("greedy", est)
+    assert g_plan is g_future
+    r = simulate(est, true, plan, "cmax", threshold=5.0, hindsight=future)
+    h = matap.evaluate(true, future(true, "cmax")).cmax
+    assert r.hindsight == pytest.approx(h) and r.method == "lpt"
+    with pytest.raises(OptionError):
+        methods.solver("greedy", workers=3)
