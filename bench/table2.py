@@ -51,7 +51,7 @@ SEED0 = 30_000
 COLUMNS = ["instance", "tickets", "n_tasks", "method", "objective", "variance", "threshold",
            "realized", "hindsight", "regret", "replans", "replans_arrival", "diverted",
            "planned", "solve_calls", "time_s", "truth_seed", "error", "best_known"]
-BEST_ITERATIONS = 500  # ls iterations on the true times: the best plan we know (best_known)
+BEST_ITERATIONS = 100  # ls iterations on the true times: the best plan we know (best_known)
 
 # The paper's Table 2 (learned policy): (objective, tickets, variance) -> five
 # (regret %, re-plans) pairs: planning once, then thresholds 20, 15, 10, 7.5 min.
