@@ -1,0 +1,87 @@
+"""Learning curves of ``matap train`` runs: validation change against FCFS per step, and the gap
+in points to the best known plans of the validation instances; writes ``reports/policy-curves.png``
+(and ``.json`` with the figures).
+
+For each run folder (``log.csv``, ``config.json``): the rows with a validation value give the
+curve of mean change against FCFS (greedy decoding on the run's validation instances, seeds
+900,000+, the first shape of its curriculum). The best known value of each validation instance
+is the ``best+ls`` teacher (best of every constructive method, polished by ``ls`` for
+``--polish`` seconds; :func:`matap.learned.train.teacher_plan`), and the second panel shows
+``validation change - best known change`` (points; 0 = as good as the best known plans).
+
+Usage: ``python bench/learning_curves.py out/train/csum_v2 out/train/cmax_v2 [--polish 0.3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "reports" / "policy-curves.png"
+
+
+def best_known_change(cfg: dict, polish: float) -> float:
+    """Mean change against FCFS (%) of the best known plans of a run's validation instances."""
+    from matap.learned.train import VAL_SEED0, fcfs_value, make_instances, shapes, teacher_plan
+
+    t, a = shapes(cfg["tickets"], cfg["agents"])[0]
+    insts = make_instances([VAL_SEED0 + i for i in range(cfg["val"])], t, a)
+    ch = [teacher_plan(i, cfg["objective"], "best+ls", polish)[1] / fcfs_value(i, cfg["objective"])
+          - 1 for i in insts]
+    return float(100 * np.mean(ch))
+
+
+def main(argv: list[str] | None = None) -> int:
+    from matap.bench.header import command_line
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+")
+    ap.add_argument("--polish", type=float, default=0.3)
+    ap.add_argument("--out", default=str(OUT))
+    args = ap.parse_args(argv)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    res = {"command": command_line(None if argv is None else
+                                   ["python", "bench/learning_curves.py", *argv]), "runs": {}}
+    for run in args.runs:
+        d = Path(run)
+        cfg = json.loads((d / "config.json").read_text())
+        with (d / "log.csv").open() as f:
+            rows = [r for r in csv.DictReader(f) if r.get("val_change_pct")]
+        steps = [int(r["step"]) for r in rows]
+        val = [float(r["val_change_pct"]) for r in rows]
+        best = best_known_change(cfg, args.polish)
+        res["runs"][d.name] = {"objective": cfg["objective"], "steps": steps, "val": val,
+                               "best_known": best, "time_s": [float(r["time_s"]) for r in rows],
+                               "init": cfg.get("init", "")}
+        print(d.name, best, list(zip(steps, val, strict=True)), flush=True)
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    for name, r in res["runs"].items():
+        ax[0].plot(r["steps"], r["val"], marker="o", label=f"{name} ({r['objective']})")
+        ax[0].axhline(r["best_known"], linestyle=":", linewidth=1)
+        ax[1].plot(r["steps"], [v - r["best_known"] for v in r["val"]], marker="o", label=name)
+    ax[0].set(xlabel="gradient step", ylabel="validation change vs FCFS (%)",
+              title="greedy policy on the validation set (dotted: best known)")
+    ax[1].set(xlabel="gradient step", ylabel="points behind the best known plans",
+              title="gap to the best known (best+ls)")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90)
+    out.with_suffix(".json").write_text(json.dumps(res, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
