@@ -95,7 +95,17 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"{command}: error: {name_flag(e, flags)}\n")
         return 2
     except KeyboardInterrupt as e:
-        return _interrupted(command, e)
+        code = _interrupted(command, e)
+        if argv is None:  # the process is ours (console script, python -m matap): leave now,
+            # before native solver threads still winding down meet the interpreter's shutdown
+            # (a CP-SAT solver stopped early can abort the exit with "terminate called ...")
+            for stream in (sys.stdout, sys.stderr):
+                try:
+                    stream.flush()
+                except (OSError, ValueError):
+                    pass
+            os._exit(code)
+        return code
     except BrokenPipeError:
         try:  # stdout closed early (matap ... | head): quiet, as other tools
             sys.stdout = open(os.devnull, "w")  # noqa: SIM115

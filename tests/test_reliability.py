@@ -150,7 +150,8 @@ if {cpsat_marker!r}:
         return real_run(self, *a, **k)
     highspy.Highs.run = marked_run
 from matap.cli import main
-sys.exit(main(sys.argv[1:]))
+sys.argv = ["matap", *sys.argv[1:]]
+sys.exit(main())  # as the console script: the process is matap's
 """
 
 
