@@ -30,7 +30,8 @@ def best_known_change(cfg: dict, polish: float) -> float:
     from matap.learned.train import VAL_SEED0, fcfs_value, make_instances, shapes, teacher_plan
 
     t, a = shapes(cfg["tickets"], cfg["agents"])[0]
-    insts = make_instances([VAL_SEED0 + i for i in range(cfg["val"])], t, a)
+    insts = make_instances([VAL_SEED0 + i for i in range(cfg["val"])], t, a,
+                           cfg.get("profile", "paper"))
     ch = [teacher_plan(i, cfg["objective"], "best+ls", polish)[1] / fcfs_value(i, cfg["objective"])
           - 1 for i in insts]
     return float(100 * np.mean(ch))

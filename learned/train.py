@@ -74,6 +74,7 @@ class TrainConfig:
     model: str = "cpu"
     model_overrides: dict = field(default_factory=dict)
     tickets: int | list = 40  # a list: curriculum over sizes (shape_of)
+    profile: str = "paper"  # data-center generator profile (matap.datacenter.PROFILES)
     agents: dict | list = field(default_factory=lambda: {"DR": 8, "HW": 8, "WR": 3, "WS": 2})
     teacher: str = "ls"
     teacher_time: float = 0.25
@@ -254,10 +255,14 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
 
 
 # ---------------------------------------------------------------------------------- helpers
-def make_instances(seeds, tickets, agents) -> list[Instance]:
-    """Data-center instances of the given seeds; ``tickets`` / ``agents`` a value or a list
-    (curriculum: seed ``s`` gets shape ``s mod len`` of their product, :func:`shape_of`)."""
-    return [generate(t, agents=dict(a), seed=int(s))
+def make_instances(seeds, tickets, agents, profile: str = "paper") -> list[Instance]:
+    """Data-center instances of the given seeds and generator ``profile``; ``tickets`` /
+    ``agents`` a value or a list (curriculum: seed ``s`` gets shape ``s mod len`` of their
+    product, :func:`shape_of`)."""
+    from matap.datacenter import profile as profile_params
+
+    params = profile_params(profile)
+    return [generate(t, agents=dict(a), seed=int(s), params=params)
             for s in seeds for t, a in [shape_of(tickets, agents, int(s))]]
 
 
@@ -409,7 +414,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         t0 = time.perf_counter()
         with data_path.open("a") as f:
             for s in tqdm(todo, desc="teacher", disable=not progress):
-                inst = make_instances([s], cfg.tickets, cfg.agents)[0]
+                inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
                 plan, val = teacher_plan(inst, cfg.objective, cfg.teacher, cfg.teacher_time, s)
                 d = {"seed": s, "value": val, "fcfs": fcfs_value(inst, cfg.objective),
                      "sequences": [list(map(int, q)) for q in plan.sequences]}
@@ -424,11 +429,11 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
 
     def inst_of(seed: int) -> Instance:
         if seed not in inst_cache:
-            inst_cache[seed] = make_instances([seed], cfg.tickets, cfg.agents)[0]
+            inst_cache[seed] = make_instances([seed], cfg.tickets, cfg.agents, cfg.profile)[0]
         return inst_cache[seed]
 
-    t0_, a0_ = shapes(cfg.tickets, cfg.agents)[0]
-    val_insts = make_instances([VAL_SEED0 + i for i in range(cfg.val)], t0_, a0_)
+    t0_, a0_ = shapes(cfg.tickets, cfg.agents, cfg.profile)[0]
+    val_insts = make_instances([VAL_SEED0 + i for i in range(cfg.val)], t0_, a0_, cfg.profile)
     val_fcfs = np.array([fcfs_value(i, cfg.objective) for i in val_insts])
     log_path = out / "log.csv"
     if resume and log_path.exists():  # drop the rows of work lost after the last checkpoint
@@ -502,7 +507,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
     while state["round"] < cfg.self_rounds:
         r = state["round"]
         seeds_r = [SELF_SEED0 + r * cfg.self_instances + i for i in range(cfg.self_instances)]
-        insts = make_instances(seeds_r, cfg.tickets, cfg.agents)
+        insts = make_instances(seeds_r, cfg.tickets, cfg.agents, cfg.profile)
         model.eval()
         env = construct(model, insts, repeat=cfg.samples, greedy=False,
                         seed=cfg.seed * 1_000_003 + r, temperature=cfg.temperature)
@@ -524,7 +529,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
                                                              for q in plan.sequences]})
         buffer = buffer[-cfg.buffer:]
         for s in {d["seed"] for d in buffer} - set(inst_cache):
-            inst_cache[s] = make_instances([s], cfg.tickets, cfg.agents)[0]
+            inst_cache[s] = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
         for _ in range(cfg.round_steps):
             idx = rng.choice(len(buffer), size=min(cfg.batch, len(buffer)), replace=False)
             loss, acc = step_on([buffer[i] for i in idx], "self")

@@ -21,6 +21,9 @@ def add_arguments(p) -> None:
                    help="tickets per instance, or a comma list (curriculum; the first one validates)")
     p.add_argument("--agents", default="DR=8,HW=8,WR=3,WS=2",
                    help="agents per skill, or several separated by ';' (curriculum)")
+    p.add_argument("--profile", default="paper",
+                   help="data-center generator profile: paper (default) or spec (the profile of "
+                        "the checkpoints shipped before the calibration)")
     p.add_argument("--teacher", default="ls",
                    help="rule, rules, rules+ls, ls, best+ls (default ls)")
     p.add_argument("--teacher-time", type=float, default=0.25, help="seconds of ls per instance")
@@ -85,6 +88,9 @@ def run(args) -> int:
     for t in ticket_list:
         tickets_arg("--tickets", t)
     tickets = ticket_list[0] if len(ticket_list) == 1 else ticket_list
+    from matap.datacenter import profile as profile_params
+
+    profile_params(args.profile)  # unknown profile: one line, exit 2
     agents = agent_list[0] if len(agent_list) == 1 else agent_list
     from pathlib import Path
 
@@ -110,7 +116,7 @@ def run(args) -> int:
     check_output_path(out / "last.pt")  # under a file, not writable: one line, before training
     cfg = TrainConfig(
         objective=args.objective, model=args.model, model_overrides=overrides,
-        tickets=tickets, agents=agents, teacher=args.teacher,
+        tickets=tickets, agents=agents, profile=args.profile, teacher=args.teacher,
         teacher_time=args.teacher_time, instances=args.instances, epochs=args.epochs,
         imitation_time=args.imitation_time, batch=args.batch, lr=args.lr,
         self_rounds=args.self_rounds, self_instances=args.self_instances, samples=args.samples,
