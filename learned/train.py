@@ -432,7 +432,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
             inst_cache[seed] = make_instances([seed], cfg.tickets, cfg.agents, cfg.profile)[0]
         return inst_cache[seed]
 
-    t0_, a0_ = shapes(cfg.tickets, cfg.agents, cfg.profile)[0]
+    t0_, a0_ = shapes(cfg.tickets, cfg.agents)[0]
     val_insts = make_instances([VAL_SEED0 + i for i in range(cfg.val)], t0_, a0_, cfg.profile)
     val_fcfs = np.array([fcfs_value(i, cfg.objective) for i in val_insts])
     log_path = out / "log.csv"
