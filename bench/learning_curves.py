@@ -7,7 +7,8 @@ curve of mean change against FCFS (greedy decoding on the run's validation insta
 900,000+, the first shape of its curriculum). The best known value of each validation instance
 is the ``best+ls`` teacher (best of every constructive method, polished by ``ls`` for
 ``--polish`` seconds; :func:`matap.learned.train.teacher_plan`), and the second panel shows
-``validation change - best known change`` (points; 0 = as good as the best known plans).
+``validation change - best known change`` (points; 0 = as good as the best known plans). A
+fine-tuning run (``--init``) starts with its initial checkpoint's value at step 0.
 
 Usage: ``python bench/learning_curves.py out/train/csum_v2 out/train/cmax_v2 [--polish 0.3]``.
 """
@@ -37,6 +38,25 @@ def best_known_change(cfg: dict, polish: float) -> float:
     return float(100 * np.mean(ch))
 
 
+def init_change(cfg: dict) -> float:
+    """Validation change (%) of the checkpoint a fine-tuning run started from."""
+    from matap.learned.train import (
+        VAL_SEED0,
+        evaluate_policy,
+        fcfs_value,
+        load_model,
+        make_instances,
+        shapes,
+    )
+
+    t, a = shapes(cfg["tickets"], cfg["agents"])[0]
+    insts = make_instances([VAL_SEED0 + i for i in range(cfg["val"])], t, a,
+                           cfg.get("profile", "paper"))
+    model, _ = load_model(cfg["init"])
+    f = np.array([fcfs_value(i, cfg["objective"]) for i in insts])
+    return evaluate_policy(model, insts, cfg["objective"], f)
+
+
 def main(argv: list[str] | None = None) -> int:
     from matap.bench.header import command_line
 
@@ -60,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
         steps = [int(r["step"]) for r in rows]
         val = [float(r["val_change_pct"]) for r in rows]
         best = best_known_change(cfg, args.polish)
+        if cfg.get("init"):  # a fine-tuning run: its starting weights are step 0
+            steps, val = [0, *steps], [init_change(cfg), *val]
+            rows = [{"time_s": 0.0}, *rows]
         res["runs"][d.name] = {"objective": cfg["objective"], "steps": steps, "val": val,
                                "best_known": best, "time_s": [float(r["time_s"]) for r in rows],
                                "init": cfg.get("init", "")}
