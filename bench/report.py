@@ -297,6 +297,7 @@ def _charts(out: Path, rows: list[dict[str, str]]) -> list[tuple[str, str]]:
 
 def _gantt(out: Path, rows: list[dict[str, str]], instances_dir: Path):
     """Figure-3 style: one paper-sized instance, the best method against the best rule."""
+    from matap.errors import MatapInputError
     from matap.instance import Instance
     from matap.plan import Plan
 
@@ -326,7 +327,10 @@ def _gantt(out: Path, rows: list[dict[str, str]], instances_dir: Path):
     plans = []
     for r in (best, best_rule):
         p = out / "plans" / f"{inst_name}.{r['method']}.{obj}.json"
-        plans.append(Plan.load(p, inst))
+        try:
+            plans.append(Plan.load(p, inst))
+        except MatapInputError:  # a plan left out (not in git) or damaged: no chart, no crash
+            return None
     name = "gantt.png"
     draw(inst, plans, out / name, titles=[f"{best['method']} ({obj})",
                                           f"{best_rule['method']} (rule, {obj})"])

@@ -194,7 +194,8 @@ class Runner:
 
         self.out = Path(self.out)
         self.store = ResultStore(self.out, COLUMNS, ("instance", "method", "objective"),
-                                 valid=_valid_row, drop=lambda r: r["method"] in self.redo)
+                                 valid=_valid_row,
+                                 drop=lambda r: r["method"] in self.redo or not self._has_plan(r))
         try:
             (self.out / "plans").mkdir(exist_ok=True)
         except OSError as e:
@@ -203,6 +204,23 @@ class Runner:
                                   f"{e.strerror or e}") from None
         self.csv_path = self.store.path
         self.done = self.store.rows
+
+    def plan_path(self, row: dict[str, Any]) -> Path:
+        return self.out / "plans" / f"{row['instance']}.{row['method']}.{row['objective']}.json"
+
+    def _has_plan(self, row: dict[str, str]) -> bool:
+        """False for a row whose plan file is there but cannot be read (damaged: the job runs
+        again). A missing plan keeps its row (plans may be left out, e.g. of git)."""
+        path = self.plan_path(row)
+        if row.get("value", "") == "" or not path.exists():
+            return True
+        from matap.jsonio import read_json
+
+        try:
+            read_json(path)
+        except MatapInputError:
+            return False
+        return True
 
     def close(self) -> None:
         """Release the output folder's lock."""
@@ -218,8 +236,7 @@ class Runner:
         if plan is not None:  # the plan first: the row is the commit point of the job
             from matap.jsonio import write_json
 
-            write_json(plan, self.out / "plans" / f"{row['instance']}.{row['method']}."
-                                                   f"{row['objective']}.json")
+            write_json(plan, self.plan_path(row))
         self.store.add(row)
 
     def check_settings(self, jobs: Iterable[Job]) -> None:

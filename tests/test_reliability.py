@@ -689,3 +689,18 @@ def test_writing_to_a_device_or_through_a_link(work: Path):
               cwd=work)
     assert r.returncode == 0, r.stderr
     assert (work / "link.json").is_symlink() and json.loads((work / "real.json").read_text())
+
+
+def test_a_damaged_plan_file_is_recomputed_and_a_missing_one_is_no_crash(insts: Path,
+                                                                         tmp_path: Path):
+    args = ("bench", "--instances", str(insts), "--methods", "fcfs,spt", "--objective", "cmax",
+            "--out", "b", "--no-progress")
+    assert matap(*args, cwd=tmp_path).returncode == 0
+    plans = tmp_path / "b" / "plans"
+    (plans / "s0.spt.cmax.json").write_text("{broken")
+    for p in plans.glob("s1.*.json"):
+        p.unlink()  # e.g. plans left out of git
+    r = matap(*args, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((plans / "s0.spt.cmax.json").read_text())["format"] == "matap-plan/1"
+    assert len(_csv_rows(tmp_path / "b" / "results.csv")) == 4
