@@ -68,3 +68,14 @@ def test_core_imports_methods_lazily():
                                             ["matap", "learned"]):
                 bad.append((str(rel), m))
     assert not bad, bad
+
+
+def test_import_matap_is_light():
+    import subprocess
+    import sys
+
+    code = ("import sys, matap; print(sorted(m for m in ('torch', 'matplotlib', 'ortools', 'pulp', "
+            "'matap.bench', 'matap.heuristics', 'matap.formulations', 'matap.learned') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
