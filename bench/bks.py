@@ -346,7 +346,15 @@ def write_report(out: Path, dirs: Sequence[Path], runs: Sequence[Run], command: 
         for r in runs:
             w.writerow([r.set, r.instance, r.method, r.objective, _num(r.value), _num(r.bound),
                         r.status, f"{r.time_s:.3f}"])
-    lines = ["# matap-lib: best known values and bounds", "", f"Produced by: `{command}`", "",
+    log = out / "commands.txt"  # every command whose runs the tables show, in order
+    cmds = log.read_text().splitlines() if log.exists() else []
+    if command not in cmds:
+        cmds.append(command)
+        log.write_text("\n".join(cmds) + "\n")
+    lines = ["# matap-lib: best known values and bounds", "",
+             "Produced by (in this order, each on the sets it names; `results.csv` keeps the "
+             "latest run of each method per instance and objective):", "",
+             *[f"- `{c}`" for c in cmds], "",
              "Gap to best known = 100 (value - best known) / best known, mean over the set's "
              "instances where the method returned a plan; best known vs bound = 100 (best "
              "known - best bound) / best known. Times are wall-clock on a shared 2-core machine "
@@ -415,7 +423,7 @@ def run(args) -> int:
                     limit=args.limit_instances, progress=not args.no_progress, runs=runs)
     out = Path(args.out) if args.out else ROOT / "reports" / "bks"
     cmd = "matap bench bks" + "".join(
-        f" {k} {v}" for k, v in (("--instances", args.instances), ("--methods", args.methods),
+        f" {k} {v if v != '' else chr(34) * 2}" for k, v in (("--instances", args.instances), ("--methods", args.methods),
                                   ("--objective", args.objective), ("--time-limit", args.time_limit),
                                   ("--limit-instances", args.limit_instances)) if v is not None)
     p = write_report(out, dirs, runs, cmd)
