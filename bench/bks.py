@@ -423,7 +423,8 @@ def run(args) -> int:
                     limit=args.limit_instances, progress=not args.no_progress, runs=runs)
     out = Path(args.out) if args.out else ROOT / "reports" / "bks"
     cmd = "matap bench bks" + "".join(
-        f" {k} {v if v != '' else chr(34) * 2}" for k, v in (("--instances", args.instances), ("--methods", args.methods),
+        f" {k} {v if v != '' else chr(34) * 2}" for k, v in (
+            ("--instances", args.instances), ("--methods", args.methods),
                                   ("--objective", args.objective), ("--time-limit", args.time_limit),
                                   ("--limit-instances", args.limit_instances)) if v is not None)
     p = write_report(out, dirs, runs, cmd)
