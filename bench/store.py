@@ -19,6 +19,19 @@ work from its own rows. What it promises (docs/reliability.md):
 
 Files written before the ``end`` column existed are read as complete when every field is there
 and ``valid`` accepts the row.
+
+A study uses it like this (the lock is held inside the ``with``)::
+
+    with ResultStore(out, ["instance", "seed", "value", "time_limit"], ["instance", "seed"]) as st:
+        for inst, seed in work:
+            row = st.get((inst, str(seed)))
+            if row is not None:
+                diff = ResultStore.mismatch(row, {"time_limit": limit})
+                if diff:
+                    raise MatapInputError(f"stored rows differ: {diff}")
+                continue  # done by an earlier run
+            st.add({"instance": inst, "seed": seed, "value": run(inst, seed),
+                    "time_limit": limit})
 """
 
 from __future__ import annotations
