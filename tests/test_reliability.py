@@ -704,3 +704,21 @@ def test_a_damaged_plan_file_is_recomputed_and_a_missing_one_is_no_crash(insts: 
     assert r.returncode == 0, r.stderr
     assert json.loads((plans / "s0.spt.cmax.json").read_text())["format"] == "matap-plan/1"
     assert len(_csv_rows(tmp_path / "b" / "results.csv")) == 4
+
+
+def test_result_store_as_a_study_uses_it(tmp_path: Path):
+    """The generic writer: rows by key, survive a reopen, settings compared, torn rows dropped."""
+    from matap.bench.store import ResultStore
+
+    cols, key = ["instance", "seed", "value", "time_limit"], ["instance", "seed"]
+    with ResultStore(tmp_path, cols, key) as st:
+        st.add({"instance": "a", "seed": 1, "value": 0.1 + 0.2, "time_limit": 5})
+        st.add({"instance": "b", "seed": 1, "value": 2.0, "time_limit": 5})
+    with (tmp_path / "results.csv").open("a") as f:
+        f.write("c,1,3.0,5")  # torn: no commit marker
+    with ResultStore(tmp_path, cols, key) as st:
+        assert sorted(st.rows) == [("a", "1"), ("b", "1")]
+        row = st.get(("a", "1"))
+        assert row["value"] == "0.3"
+        assert ResultStore.mismatch(row, {"time_limit": 5}) is None
+        assert "time_limit=5 (now 7)" in ResultStore.mismatch(row, {"time_limit": 7})
