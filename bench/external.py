@@ -286,8 +286,12 @@ def main(argv: list[str] | None = None) -> int:
         with csv_path.open(newline="") as f:
             rows = list(csv.DictReader(f))
     done = {_key(r) for r in rows}
-    command = command_line(["python", "-m", "matap.bench.external",
-                            *(argv if argv is not None else sys.argv[1:])])
+    args = list(argv if argv is not None else sys.argv[1:])
+    if "--note" in args:  # the note goes below the command, not into it
+        k = args.index("--note")
+        del args[k:k + 2]
+    args = [x for x in args if not x.startswith("--note=")]
+    command = command_line(["python", "-m", "matap.bench.external", *args])
     new = not csv_path.exists()
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     with csv_path.open("a", newline="") as f:

@@ -445,7 +445,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
           workers: int | None = None, precheck: bool = True, symmetry: bool = True,
           no_overlap: bool = True, cumulative: bool = True, use_enum_hint: bool | None = None,
           max_digits: int = 3, presolve: bool | None = None, log: bool = False,
-          hint: str | Plan | None = None) -> Result:
+          hint: str | Plan | None = None, flow: bool | None = None) -> Result:
     """Solve with CP-SAT.
 
     Options: ``workers`` (threads, default: the machine's cores), ``precheck`` (run the exact
@@ -457,7 +457,8 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     the whole time limit), ``log``, ``hint`` (the starting plan: a registered method's name,
     run with a fifth of the time limit, or a :class:`~matap.plan.Plan`; default the best fast
     method, :func:`matap.formulations._common.start_plan`). The hint is the solver's first
-    solution and bounds the time windows; it never changes the optimum.
+    solution and bounds the time windows; it never changes the optimum. ``flow``: the csum flow
+    rows (:func:`_flow_rows`; default on up to :data:`FLOW_MAX_ARCS` arcs).
     """
     check_objective(objective)
     t0 = time.perf_counter()
@@ -477,7 +478,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
             return C.infeasible_result("cpsat", objective, t0, source="completability search")
     try:
         cpm = build(inst, objective, hint=ub_plan, ub_plan=ub_plan, symmetry=symmetry,
-                    no_overlap=no_overlap, cumulative=cumulative, max_digits=max_digits)
+                    no_overlap=no_overlap, cumulative=cumulative, max_digits=max_digits, flow=flow)
     except InfeasibleInstance as e:
         return C.infeasible_result("cpsat", objective, t0, source=f"model structure: {e}")
     solver = cp_model.CpSolver()

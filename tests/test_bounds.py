@@ -57,3 +57,18 @@ def test_bounds_on_a_paper_sized_instance_are_fast_and_below_a_plan() -> None:
         v = methods.solve("spt", inst, obj).value
         assert 0 < b <= v
         del took  # reported, not judged: no verdict depends on machine speed
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 100_000), st.booleans())
+def test_flow_rows_keep_the_csum_optimum(seed: int, flow: bool) -> None:
+    """The csum flow rows are valid inequalities: with or without them CP-SAT proves the
+    enumerated optimum, and its bound never exceeds it."""
+    inst = _inst(seed, n_tasks=(2, 6), group_size=3)
+    ref = enum.solve(inst, "csum")
+    r = cpsat.solve(inst, "csum", workers=1, time_limit=60, flow=flow)
+    if ref.value is None:
+        assert r.status == "infeasible"
+        return
+    assert r.status == "optimal" and abs(r.value - ref.value) <= 1e-6 * max(1.0, ref.value)
+    assert r.meta["flow_rows"] == flow
