@@ -722,3 +722,15 @@ def test_result_store_as_a_study_uses_it(tmp_path: Path):
         assert row["value"] == "0.3"
         assert ResultStore.mismatch(row, {"time_limit": 5}) is None
         assert "time_limit=5 (now 7)" in ResultStore.mismatch(row, {"time_limit": 7})
+
+
+def test_duplicate_rows_left_by_an_old_concurrent_run_are_merged(insts: Path, tmp_path: Path):
+    args = ("bench", "--instances", str(insts), "--methods", "fcfs", "--objective", "cmax",
+            "--out", "b", "--no-progress", "--no-gantt")
+    assert matap(*args, cwd=tmp_path).returncode == 0
+    p = tmp_path / "b" / "results.csv"
+    lines = p.read_text().splitlines()
+    p.write_text("\n".join(lines + lines[1:]) + "\n")  # every row twice
+    assert matap(*args, cwd=tmp_path).returncode == 0
+    rows = _csv_rows(p)
+    assert sorted(r["instance"] for r in rows) == ["s0", "s1"]
