@@ -75,7 +75,14 @@ def lock_folder(folder: Path) -> str:
         raise MatapInputError(f"cannot write {str(folder)!r}: {e.strerror or e}") from None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
+    except OSError as e:
+        if not isinstance(e, BlockingIOError):  # no locks on this file system (some NFS)
+            import sys
+
+            sys.stderr.write(f"matap: warning: cannot lock {str(folder)!r} ({e.strerror or e}); "
+                             f"a second run into it would not be stopped\n")
+            _HELD[key] = (fd, 1)
+            return key
         holder = os.pread(fd, 200, 0).decode("utf-8", "replace").split()
         os.close(fd)
         who = f"process {holder[0]}" if holder else "another process"
