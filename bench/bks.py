@@ -386,7 +386,7 @@ def write_report(out: Path, dirs: Sequence[Path], runs: Sequence[Run], command: 
                   "| --- | --- | --- | --- | " + " | ".join("---" for _ in methods) + " |"]
         lines += ["| " + " | ".join(c) + " |" for c in table]
         lines.append("")
-    lines += ["Raw rows: `results.csv` (this command's runs); the library itself: "
+    lines += ["Raw rows: `results.csv` (the runs of the commands above); the library itself: "
               "`benchmarks/matap-lib/v1/*/bks.csv`.", ""]
     p = out / "report.md"
     p.write_text("\n".join(lines))
