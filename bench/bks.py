@@ -241,7 +241,8 @@ def improve_instance(set_dir: Path, name: str, objective: str, methods: Sequence
     lb = float(bounds.lower_bound(inst, objective))
     if row is None or row.bound is None or lb > row.bound:
         if row is not None:
-            row = replace(row, bound=lb, status=status_of(row.value, lb))
+            b = min(lb, row.value)  # a bound above a confirmed value is rounding noise
+            row = replace(row, bound=b, status=status_of(row.value, b))
     for m in methods:
         if row is not None and row.status == "proven":
             break
