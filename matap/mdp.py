@@ -59,7 +59,7 @@ class DeadEnd(Exception):
 class ConstructionMDP(Protocol):
     """The one contract of a construction state over one instance (its implementations:
     :class:`State`, the reference; ``matap.learned.env.EnvRow``, a row of the batched torch
-    environment; ``matap.heuristics.local_search.lean_state``, the pure-Python replica of the
+    environment; ``matap.heuristics.decoder.lean_state``, the pure-Python replica of the
     plain transition). ``tests/test_mdp_contract.py`` drives every implementation with the same
     actions and checks that they agree with :class:`State` on every member below.
     """

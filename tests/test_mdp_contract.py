@@ -4,7 +4,7 @@ earliest agents, completion times, objectives and the final plan (judged by the 
 
 Implementations: the reference State (plain and safe), a row of the batched torch environment
 (learned/env.py; skipped without torch), and the pure-Python replica of local search
-(heuristics/local_search.py; the plain transition, so in safe mode only where the plain mask
+(heuristics/decoder.py; the plain transition, so in safe mode only where the plain mask
 cannot dead-end).
 """
 
@@ -29,7 +29,7 @@ def _batched(inst, safe):
 
 
 def _lean(inst, safe):
-    from matap.heuristics.local_search import lean_state
+    from matap.heuristics.decoder import lean_state
 
     if safe and not _chains(inst).trivially_safe:
         return None  # the replica is the plain transition: equal to safe mode only here
