@@ -561,7 +561,8 @@ def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[st
         + (f"; capped at {limit} per set by `--limit-instances` (the paper uses 128)."
            if limit else "."),
         "The paper's figures are those of its learned policy; ours are the methods named in "
-        "each table (by default the best dispatching rule per objective).",
+        "each table (by default the best dispatching rule per objective and the shipped "
+        "policy `policy`).",
         "",
     ]
     for (method, obj) in sorted({(k[0], k[1]) for k in summ}, key=lambda x: (x[1], x[0])):
