@@ -1,8 +1,8 @@
 """The header every report starts with: the exact command that produced it and the machine it
 ran on, measured (cores, CPU model, load average) rather than written by hand.
 
-Every report writer (``bench/report.py``, ``bench/exact_scaling.py``, ``bench/external.py``,
-``bench/table2.py``, ``bench/eval_policy.py``, ...) calls :func:`command_line` and
+Every report writer (``bench/report.py``, ``bench/studies/exact_scaling.py``, ``bench/studies/external.py``,
+``bench/table2.py``, ``bench/studies/eval_policy.py``, ...) calls :func:`command_line` and
 :func:`machine_line`, or :func:`report_header` for both at once.
 """
 

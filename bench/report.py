@@ -213,7 +213,7 @@ def _charts(out: Path, rows: list[dict[str, str]]) -> list[tuple[str, str]]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .style import FONT, integer_axis, method_style
+    from matap.style import FONT, integer_axis, method_style
 
     made = []
     for obj in ("cmax", "csum"):
@@ -300,8 +300,7 @@ def _gantt(out: Path, rows: list[dict[str, str]], instances_dir: Path):
     from matap.errors import MatapInputError
     from matap.instance import Instance
     from matap.plan import Plan
-
-    from .gantt import draw
+    from matap.plotting import draw
 
     cands = [r for r in rows if r["objective"] == "cmax" and _f(r["value"]) is not None]
     if not cands:

@@ -263,7 +263,7 @@ for m, r in results.items():
 # the ticket's colour, labelled with the task id where it fits.
 
 # %%
-from matap.bench.gantt import gantt_figure
+from matap.plotting import gantt_figure
 
 fig = gantt_figure(dc, [results["cpsat"].plan, results["fcfs"].plan],
                    titles=["cpsat (optimal)", "fcfs (rule)"])

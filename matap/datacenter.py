@@ -266,7 +266,7 @@ class DatacenterParams:
 #: every preset) moves the fields marked [C]: calibrated so that on 128 instances of 40 tickets
 #: (8/8/3/2 agents) the insertion rules land within 1.5 points of the paper's Table 1 (LPT
 #: -4.98% on C_max, SPT -7.87% on C_sum against FCFS; docs/datacenter.md, the study
-#: ``python -m matap.bench.calibrate_generator``). ``spec`` keeps the figures of the
+#: ``python -m matap.bench.studies.calibrate_generator``). ``spec`` keeps the figures of the
 #: specification (generator version 1, the instances of the first reports).
 PROFILES: dict[str, DatacenterParams] = {
     "paper": DatacenterParams(),

@@ -1,16 +1,16 @@
 """The exact methods agree with each other and with the exhaustive oracle ``enum``.
 
-The default run checks a fast subset of the sweep of :mod:`matap.bench.agreement` (every shape:
+The default run checks a fast subset of the sweep of :mod:`matap.bench.studies.agreement` (every shape:
 chains on several skills, initial ``next``, zero times, two-decimal times, agent transfers) and
 the infeasible instances; the full 200-instance sweep is the slow test below, or
-``python -m matap.bench.agreement --instances 200``.
+``python -m matap.bench.studies.agreement --instances 200``.
 """
 
 from __future__ import annotations
 
 import pytest
 
-from matap.bench import agreement
+from matap.bench.studies import agreement
 from matap.mdp import InfeasibleInstance, State
 from matap.randgen import random_instance
 

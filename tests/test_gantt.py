@@ -50,7 +50,7 @@ def _solved(seed=2, n=4, stagger=15.0):
 def test_segments_follow_the_evaluator(seed):
     """Per agent: initial task until ready, then per task the transfer time as travel, a
     non-negative wait, and the task at the evaluator's times; nothing overlaps."""
-    from matap.bench.gantt import segments
+    from matap.plotting import segments
 
     inst, plans = _solved(seed)
     for plan in plans:
@@ -73,7 +73,7 @@ def test_segments_follow_the_evaluator(seed):
 def test_figure_labels_fit_their_bars_and_name_tasks():
     from matplotlib.figure import Figure
 
-    from matap.bench.gantt import gantt_figure
+    from matap.plotting import gantt_figure
 
     inst, plans = _solved(3, n=6)
     fig = gantt_figure(inst, plans, titles=["greedy", "fcfs"])
@@ -102,10 +102,10 @@ def test_figure_labels_fit_their_bars_and_name_tasks():
 
 
 def test_method_colours_fixed_and_distinct():
-    from matap.bench.style import METHOD_COLOURS, method_colour
+    from matap.style import METHOD_COLOURS, method_colour
 
     cs = [method_colour(m) for m in {*registry.METHODS, *METHOD_COLOURS}]
-    assert len(set(cs)) == len(cs)  # a new method: give it a colour in bench/style.py
+    assert len(set(cs)) == len(cs)  # a new method: give it a colour in matap/style.py
     assert method_colour("made-up") == method_colour("made-up")
 
 

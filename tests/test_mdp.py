@@ -12,7 +12,7 @@ from conftest import EXAMPLES, base_doc
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from matap.bench.e5_sweep import explore, good_tasks, run, sweep_kwargs
+from matap.bench.studies.e5_sweep import explore, good_tasks, run, sweep_kwargs
 from matap.feasibility import ChainStructure
 from matap.instance import Instance
 from matap.mdp import DeadEnd, InfeasibleInstance, State, objective_from_rewards, rollout

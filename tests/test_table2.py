@@ -204,7 +204,7 @@ def test_report_means_and_paper_figures(tmp_path):
 
 
 def test_replan_trend_script_runs(capsys):
-    from matap.bench import replan_trend
+    from matap.bench.studies import replan_trend
 
     assert replan_trend.main(["--instances", "1", "--tickets", "4", "--thresholds",
                               "once,20,7.5", "--json"]) == 0
@@ -219,7 +219,7 @@ def test_replan_trend_script_runs(capsys):
 def test_replan_trend_holds_for_lpt_on_12_instances():
     """Issue 8: 12 instances of 40 tickets, high variance, LPT: regret falls from planning once
     to 20 min to 7.5 min while the re-plans rise."""
-    from matap.bench.replan_trend import measure
+    from matap.bench.studies.replan_trend import measure
 
     res = measure(12, 40, "high", "lpt", "cmax", (None, 20.0, 7.5))
     assert res["trend"]["regret_falls"] and res["trend"]["replans_rise"]

@@ -15,12 +15,12 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from matap.bench.gantt import draw
     from matap.commands._common import warn_plan_instance
     from matap.errors import MatapInputError
     from matap.instance import Instance
     from matap.jsonio import check_image_path
     from matap.plan import Plan
+    from matap.plotting import draw
 
     if len(args.plans) > 2:
         raise MatapInputError(f"PLAN: at most two plans, got {len(args.plans)}")

@@ -1,6 +1,6 @@
 """Does re-planning pay? Mean regret and re-plans against the threshold (issue 8's check).
 
-    python -m matap.bench.replan_trend [--instances 12] [--tickets 40] [--variance high]
+    python -m matap.bench.studies.replan_trend [--instances 12] [--tickets 40] [--variance high]
         [--method lpt] [--objective cmax] [--thresholds once,20,15,10,7.5] [--seed 0]
         [--plain-rules] [--json] [--check]
 
@@ -32,8 +32,8 @@ def measure(n_instances: int = 12, tickets: int = 40, variance: str = "high",
     from matap.simulate import objective_of, simulate
     from matap.uncertainty import realize
 
-    from .presets import PAPER_AGENTS
-    from .table2 import SEED0, threshold_label, truth_seed
+    from ..presets import PAPER_AGENTS
+    from ..table2 import SEED0, threshold_label, truth_seed
 
     agents = dict(PAPER_AGENTS)
     per: dict[str, dict[str, list[float]]] = {threshold_label(t): {"regret": [], "replans": []}

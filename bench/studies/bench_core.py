@@ -1,6 +1,6 @@
 """Speed of the core: the evaluator on a 500-task plan, and the MDP per step (plain vs safe mode).
 
-Run:  python -m matap.bench.bench_core [--tickets 200] [--mdp-tasks 100] [--repeat 50]
+Run:  python -m matap.bench.studies.bench_core [--tickets 200] [--mdp-tasks 100] [--repeat 50]
 
 The evaluator runs on a 200-ticket data-center instance (about 500 tasks, 21 agents); the MDP on
 100-task instances of :mod:`matap.randgen` (4 skills, multi-skill tasks, chains on one skill or

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m matap.bench.bench_rules [--count 128] [--tickets 40] [--seed 0]
+    python -m matap.bench.studies.bench_rules [--count 128] [--tickets 40] [--seed 0]
         [--source auto|datacenter|local|DIR] [--methods M1,M2,...] [--repeat 1]
         [--agent-choice join|arrival]
 
@@ -98,7 +98,7 @@ def local_instance(
         "format": INSTANCE_FORMAT, "name": f"local-{n_tickets}t-seed{seed}", "time_unit": "min",
         "skills": list(agents), "agents": ag, "tasks": tasks, "transfer": transfer,
         "initial_transfer": init, "precedence": precedence,
-        "meta": {"generator": "matap.bench.bench_rules.local_instance", "seed": seed},
+        "meta": {"generator": "matap.bench.studies.bench_rules.local_instance", "seed": seed},
     }
     return Instance.from_dict(doc)
 

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m matap.bench.calibrate_generator [--count 128] [--sensitivity-count 32]
+    python -m matap.bench.studies.calibrate_generator [--count 128] [--sensitivity-count 32]
         [--out reports/calibration]
 
 Writes ``OUT/report.md`` and ``OUT/sensitivity.csv`` (nothing in the source tree):
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
             checks.append((name, seed0, r, ok))
     lines = report_header("Generator calibration against the paper's Table 1",
                           command_line(argv if argv is None else
-                                       ["python", "-m", "matap.bench.calibrate_generator", *argv]))
+                                       ["python", "-m", "matap.bench.studies.calibrate_generator", *argv]))
     lines += [
         "Rules in the insertion reading (the registry's `fcfs`, `spt`, `lpt`); mean change "
         "against FCFS per instance, then averaged; 40 tickets. The paper: LPT -4.98% (C_max), "

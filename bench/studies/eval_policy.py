@@ -23,7 +23,7 @@ self-improvement 2,000,000+, validation 900,000+):
 the main set (paired: mean change against FCFS of each, the mean paired difference and its
 standard error); the shipping rule of ``learned/checkpoints/MODEL_CARD.md``.
 
-Usage: ``python bench/eval_policy.py [--n 64] [--n-ls 16] [--n-gen 16] [--checkpoint-dir D]``.
+Usage: ``python bench/studies/eval_policy.py [--n 64] [--n-ls 16] [--n-gen 16] [--checkpoint-dir D]``.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import numpy as np
 
 from matap.bench.header import command_line, cores, cpu_model
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 REPORT = ROOT / "reports" / "policy.md"
 EVAL_SEED0 = 5_000_000
 DEFAULT = {"DR": 8, "HW": 8, "WR": 3, "WS": 2}
@@ -182,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
                      "n_gen": args.n_gen, "n_ls": args.n_ls, "ls_time": args.ls_time,
                      "sample_k": args.sample_k, "load_start": os.getloadavg()[0],
                      "command": command_line(None if argv is None else
-                                             ["python", "bench/eval_policy.py", *argv]),
+                                             ["python", "bench/studies/eval_policy.py", *argv]),
                      "machine": f"{cores()} cores ({cpu_model()})"}
     main_set = _instances(args.n, 40, DEFAULT)
     for obj in objectives:
@@ -231,7 +231,7 @@ def _met(ok: bool) -> str:
 
 def write_report(res: dict, path: Path, objectives: list[str]) -> None:
     L = ["# Learned policy vs every constructive baseline", "",
-         f"Produced by `{res.get('command', 'python bench/eval_policy.py')}` (protocol: its "
+         f"Produced by `{res.get('command', 'python bench/studies/eval_policy.py')}` (protocol: its "
          "docstring). Mean change of the objective against FCFS (gap-insertion reading) over "
          "fresh instances of the default generator profile (seeds 5,000,000+, never used in "
          "training); negative is better. Times: total wall time of each method on the set, "
@@ -316,7 +316,7 @@ def write_report(res: dict, path: Path, objectives: list[str]) -> None:
                 L.append(f"| {obj} | {tch} | {r['change_pct']:+.2f}% | {r['time_s']:.1f} |")
         L.append("")
     L += ["Time against instance size and through `matap bench`: `reports/policy-timing.md` "
-          "(`python bench/policy_timing.py`). Training: `learned/checkpoints/MODEL_CARD.md`.", ""]
+          "(`python bench/studies/policy_timing.py`). Training: `learned/checkpoints/MODEL_CARD.md`.", ""]
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(L) + "\n")
 

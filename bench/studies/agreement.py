@@ -12,7 +12,7 @@ without (so that their own infeasibility proofs and safe big-M values are exerci
 
 Run the full sweep (a few minutes on 2 cores)::
 
-    python -m matap.bench.agreement --instances 200
+    python -m matap.bench.studies.agreement --instances 200
 
 Exit status 0 when everything agrees, 1 otherwise (each disagreement is printed).
 """
@@ -131,7 +131,7 @@ def run(n_instances: int, *, base_seed: int = 0, n_tasks: tuple[int, int] = (3, 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m matap.bench.agreement", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m matap.bench.studies.agreement", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--instances", type=int, default=200)
     p.add_argument("--seed", type=int, default=0, help="first random seed")

@@ -3,7 +3,7 @@
 
 Usage::
 
-    python -m matap.bench.rule_readings [--count 128] [--tickets 40] [--seed 0]
+    python -m matap.bench.studies.rule_readings [--count 128] [--tickets 40] [--seed 0]
         [--profile paper] [--out reports/rule-readings]
 
 For every rule (fcfs, spt, lpt), reading (insert, append, nd) and agent choice (join, arrival)
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     outdir.mkdir(parents=True, exist_ok=True)
     lines = report_header("The readings of the paper's rules",
                           command_line(None if argv is None else
-                                       ["python", "-m", "matap.bench.rule_readings", *argv]))
+                                       ["python", "-m", "matap.bench.studies.rule_readings", *argv]))
     lines += [f"{args.count} data-center instances, {args.tickets} tickets, 8/8/3/2 agents, "
               f"seeds {args.seed}..{args.seed + args.count - 1}, profile `{args.profile}`. "
               "Change: per instance, then averaged. Registry names: `fcfs`/`spt`/`lpt` = insert + "

@@ -13,7 +13,7 @@ subprocess per variant, so that the figures do not mix). Variants:
 
 Writes the table to ``--out`` (default ``reports/attention.md``, with the command and the
 machine at its top) and prints it; it never writes into the source tree.
-Usage: ``python bench/bench_attention.py [--batch 16] [--repeat 3] [--out FILE]``.
+Usage: ``python bench/studies/bench_attention.py [--batch 16] [--repeat 3] [--out FILE]``.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ reachable state, ``State(safe=True).valid_tasks()`` must offer exactly the tasks
 action leading to a completable state (so it never dead-ends and never cuts off a feasible plan,
 hence never an optimal one).
 
-Run:  python -m matap.bench.e5_sweep --instances 500 [--out docs/e5-sweep.json]
+Run:  python -m matap.bench.studies.e5_sweep --instances 500 [--out reports/e5-sweep.json]
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ Beside the exact models, the constructive and anytime methods (``greedy``, ``ls`
 run with the same limit; on the minimum-latency instances of 42+ nodes every method gets
 ``--mlp-limit`` (60 s). Run (about 40 minutes on 2 cores; resumable through the CSV)::
 
-    python -m matap.bench.external
+    python -m matap.bench.studies.external
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ FIELDS = ["set", "instance", "tasks", "objective", "method", "status", "value", 
 
 
 def _ext_dir() -> Path:
-    here = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "external"
+    here = Path(__file__).resolve().parents[3] / "shared" / "benchmarks" / "external"
     return here if here.exists() else Path("/work/shared/benchmarks/external")
 
 
@@ -261,7 +261,7 @@ def write_report(rows: list[dict[str, str]], planned: list[dict[str, Any]], out:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m matap.bench.external", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m matap.bench.studies.external", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--small-limit", type=float, default=10.0, help="cpsat seconds, small ones")
     p.add_argument("--large-limit", type=float, default=15.0, help="cpsat seconds, larger ones")
@@ -291,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
         k = args.index("--note")
         del args[k:k + 2]
     args = [x for x in args if not x.startswith("--note=")]
-    command = command_line(["python", "-m", "matap.bench.external", *args])
+    command = command_line(["python", "-m", "matap.bench.studies.external", *args])
     new = not csv_path.exists()
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     with csv_path.open("a", newline="") as f:

@@ -13,7 +13,7 @@ they go.
 
 Run (about an hour at most on 2 cores)::
 
-    nohup python -m matap.bench.exact_scaling > /tmp/exact-scaling.log 2>&1 &
+    nohup python -m matap.bench.studies.exact_scaling > /tmp/exact-scaling.log 2>&1 &
 """
 
 from __future__ import annotations
@@ -226,7 +226,7 @@ def write_report(rows: list[dict[str, str]], out: Path, *, command: str, note: s
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m matap.bench.exact_scaling", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m matap.bench.studies.exact_scaling", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sizes", default="2-12", help="tickets, e.g. 2-12 or 2,4,6")
     p.add_argument("--seeds", type=int, default=3)
@@ -255,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
         k = args.index("--note")
         del args[k:k + 2]
     args = [x for x in args if not x.startswith("--note=")]
-    command = command_line(["python", "-m", "matap.bench.exact_scaling", *args])
+    command = command_line(["python", "-m", "matap.bench.studies.exact_scaling", *args])
     stopped: dict[tuple[str, str], int] = {}
     fails: dict[tuple[str, str], int] = {}
 

@@ -13,7 +13,7 @@
 Seeds 5,200,000+ (never used in training). Torch threads: 1 (``$MATAP_TORCH_THREADS``). On
 the shared 2-core CPU the figures are pessimistic; the load average is reported.
 
-Usage: ``python bench/policy_timing.py [--n 64] [--n-single 8] [--n-large 2]``.
+Usage: ``python bench/studies/policy_timing.py [--n 64] [--n-single 8] [--n-large 2]``.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 REPORT = ROOT / "reports" / "policy-timing.md"
 SEED0 = 5_200_000
 AGENTS = {"DR": 8, "HW": 8, "WR": 3, "WS": 2}
@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     from matap.learned.inference import solve_many
 
     res: dict = {"command": command_line(None if argv is None else
-                                         ["python", "bench/policy_timing.py", *argv]),
+                                         ["python", "bench/studies/policy_timing.py", *argv]),
                  "load_start": load_average(), "bench": {}, "scaling": []}
     for obj in ("csum", "cmax"):
         solve_many([generate(3, seed=1)], obj)  # model load outside the timed part

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m matap.bench.table1_summary [--results reports/table1/results.csv]
+    python -m matap.bench.studies.table1_summary [--results reports/table1/results.csv]
         [--out reports/table1/summary.md]
 
 Reads the rows ``matap bench table1`` wrote (any subset: the counts say how many instances each
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     n_inst = {k: len({r["instance"] for r in rows if _set_of(r["instance"]) == k}) for k in ch}
     lines = report_header("Table 1 beside the paper",
                           command_line(None if argv is None else
-                                       ["python", "-m", "matap.bench.table1_summary", *argv]))
+                                       ["python", "-m", "matap.bench.studies.table1_summary", *argv]))
     lines += [f"From `{args.results}`. Mean change against `fcfs` (the paper's reading: idle-gap "
               "insertion) per instance, then averaged; (n=K) where a cell has fewer instances "
               "than its set. Paper: Table 1 (its policy column is the best of its sampled "

@@ -1,6 +1,6 @@
 """Time ``matap generate --tickets 40 --count 128`` (issue 3: under 10 s) and print derived figures.
 
-Usage: ``python bench/bench_generate.py [--tickets 40] [--count 128] [--repeat 1] [--keep DIR]``
+Usage: ``python bench/studies/bench_generate.py [--tickets 40] [--count 128] [--repeat 1] [--keep DIR]``
 
 The timed run goes through the command's own code path in this process (argument parsing,
 generation, writing every file); the start-up of a fresh ``matap`` process is timed apart. The
