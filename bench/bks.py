@@ -428,7 +428,10 @@ def run(args) -> int:
             ("--instances", args.instances), ("--methods", args.methods),
                                   ("--objective", args.objective), ("--time-limit", args.time_limit),
                                   ("--limit-instances", args.limit_instances)) if v is not None)
-    p = write_report(out, dirs, runs, cmd)
+    # the report covers the whole library version the sets belong to (a run on one set keeps
+    # the others' rows in the tables)
+    shown = set_dirs(path.parent) if (path / "instances").is_dir() else dirs
+    p = write_report(out, shown, runs, cmd)
     print(f"bks: {len(runs)} runs over {len(dirs)} sets; report {p}")
     return 0
 

@@ -132,3 +132,14 @@ def test_copy_of_shipped_small_set_resists_tampering(tmp_path: Path) -> None:
     _tamper(d, "value", lambda r: str(float(r["value"]) - 1.0))
     with pytest.raises(MatapInputError, match="bks.csv:3"):
         bks.verify_set(d)
+
+
+def test_a_run_on_one_set_reports_every_set_of_its_version(tmp_path: Path) -> None:
+    specs = [bks.SetSpec(n, bks._ag(2, 2, 1, 1), ((2, k),)) for k, n in enumerate(("one", "two"))]
+    bks.build(tmp_path / "v9", specs)
+    out = tmp_path / "rep"
+    for name in ("one", "two"):
+        assert main(["bench", "bks", "--instances", str(tmp_path / "v9" / name), "--methods", "spt",
+                     "--no-progress", "--out", str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert "| one |" in text and "| two |" in text
