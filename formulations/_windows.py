@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from matap.graph import kahn
 from matap.instance import Instance
 from matap.plan import Plan
 
@@ -136,13 +137,5 @@ def topological_plan_order(inst: Instance, plan: Plan) -> list[int] | None:
         for u, v in zip(s, s[1:], strict=False):
             waiting[v] += 1
             children[u].append(v)
-    stack = [v for v in range(T) if waiting[v] == 0]
-    out = []
-    while stack:
-        v = stack.pop()
-        out.append(v)
-        for c in children[v]:
-            waiting[c] -= 1
-            if waiting[c] == 0:
-                stack.append(c)
+    out = kahn(waiting, children, [v for v in range(T) if waiting[v] == 0])
     return out if len(out) == T else None

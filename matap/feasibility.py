@@ -27,7 +27,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .graph import group_index, link_components
+from .graph import group_index, kahn, link_components
 from .instance import Instance
 
 
@@ -272,16 +272,7 @@ class ChainStructure:
         R = set(np.flatnonzero(remaining).tolist())
         preds, succs = self.pred_lists, self.succ_lists
         npend = {t: sum(1 for u in preds[t] if u in R) for t in R}
-        stack = sorted((t for t in R if npend[t] == 0), reverse=True)
-        out = []
-        while stack:
-            t = stack.pop()
-            out.append(t)
-            for v in succs[t]:
-                npend[v] -= 1
-                if npend[v] == 0:
-                    stack.append(v)
-        return out
+        return kahn(npend, succs, sorted((t for t in R if npend[t] == 0), reverse=True))
 
     def slack(self, remaining: np.ndarray) -> bool:
         """Sufficient test: no order of the remaining tasks can run out of free agents.

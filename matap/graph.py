@@ -120,3 +120,19 @@ def group_index(groups: Sequence[np.ndarray], n: int) -> np.ndarray:
     for k, g in enumerate(groups):
         out[g] = k
     return out
+
+
+def kahn(waiting, children: Sequence[Sequence[int]], stack: list[int]) -> list[int]:
+    """Kahn's algorithm with a stack: pops the last task of ``stack`` (the caller's seed, its
+    order is the tie rule), places it and pushes every child whose ``waiting`` count (number of
+    parents not placed, decremented in place) reaches 0. Returns the placed tasks in order
+    (shorter than the graph on a cycle)."""
+    out: list[int] = []
+    while stack:
+        v = stack.pop()
+        out.append(v)
+        for c in children[v]:
+            waiting[c] -= 1
+            if waiting[c] == 0:
+                stack.append(c)
+    return out
