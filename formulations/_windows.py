@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from matap.graph import kahn
+from matap.graph import kahn, sequence_graph
 from matap.instance import Instance
 from matap.plan import Plan
 
@@ -130,12 +130,6 @@ def topological_plan_order(inst: Instance, plan: Plan) -> list[int] | None:
     """Tasks in an order where every task comes after its predecessor in each agent's
     sequence; None on a circular wait."""
     T = inst.n_tasks
-    waiting = np.zeros(T, dtype=np.int64)
-    children: list[list[int]] = [[] for _ in range(T)]
-    for seq in plan.sequences:
-        s = seq.tolist()
-        for u, v in zip(s, s[1:], strict=False):
-            waiting[v] += 1
-            children[u].append(v)
+    waiting, children = sequence_graph(plan, T)
     out = kahn(waiting, children, [v for v in range(T) if waiting[v] == 0])
     return out if len(out) == T else None

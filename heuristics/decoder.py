@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from matap.graph import sequence_graph
 from matap.instance import Instance
 from matap.mdp import DeadEnd, State
 from matap.plan import Plan, evaluate
@@ -414,13 +415,7 @@ def plan_to_solution(inst: Instance, plan: Plan) -> tuple[np.ndarray, np.ndarray
     for t in range(T):
         for s, a in zip(inst.task_skills[t].tolist(), sch.agents[t], strict=True):
             pref[t, s] = a
-    waiting = np.zeros(T, dtype=np.int64)
-    children: list[list[int]] = [[] for _ in range(T)]
-    for seq in plan.sequences:
-        seq = seq.tolist()
-        for u, v in zip(seq, seq[1:], strict=False):
-            waiting[v] += 1
-            children[u].append(v)
+    waiting, children = sequence_graph(plan, T)
     heap = [(float(sch.start[t]), float(sch.end[t]), t) for t in range(T) if waiting[t] == 0]
     heapq.heapify(heap)
     order: list[int] = []

@@ -15,6 +15,7 @@ import numpy as np
 
 if TYPE_CHECKING:  # matap.instance itself uses topological_order
     from .instance import Instance
+    from .plan import Plan
 
 
 def topological_order(succ: np.ndarray, pred: np.ndarray, tasks: Sequence[int] | None = None, *,
@@ -136,3 +137,16 @@ def kahn(waiting, children: Sequence[Sequence[int]], stack: list[int]) -> list[i
             if waiting[c] == 0:
                 stack.append(c)
     return out
+
+
+def sequence_graph(plan: Plan, n_tasks: int) -> tuple[np.ndarray, list[list[int]]]:
+    """The graph "u right before v in some agent's sequence" of ``plan``: per task the number
+    of such predecessors ((T,) int) and the list of its successors."""
+    waiting = np.zeros(n_tasks, dtype=np.int64)
+    children: list[list[int]] = [[] for _ in range(n_tasks)]
+    for seq in plan.sequences:
+        s = seq.tolist()
+        for u, v in zip(s, s[1:], strict=False):
+            waiting[v] += 1
+            children[u].append(v)
+    return waiting, children
