@@ -10,6 +10,7 @@ The core objects: :class:`Instance` (read-only arrays), :class:`Plan`, :class:`S
 :class:`Status`. Heavy dependencies (OR-Tools, PuLP, torch, matplotlib) load only when used.
 """
 
+from . import _startup  # noqa: F401  first: Ctrl-C while the command starts (issue 14)
 from .api import evaluate, gantt, load, solve
 from .builder import InstanceBuilder
 from .enums import Objective, Status

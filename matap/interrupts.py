@@ -24,31 +24,57 @@ def cpsat_solve(solver: Any, model: Any) -> Any:
 
 
 def run_cancellable(run: Callable[[], Any], cancel: Callable[[], Any]) -> Any:
-    """``run()`` in a helper thread while this (main) thread waits; on Ctrl-C, ``cancel()``
-    stops the solver, the helper is joined and ``KeyboardInterrupt`` is raised again. Outside
-    the main thread (where no signal arrives) ``run()`` is simply called."""
+    """``run()`` in a helper thread while this (main) thread waits; on Ctrl-C the solver is
+    stopped, the helper is joined and ``KeyboardInterrupt`` is raised again. Outside the main
+    thread (where no signal arrives) ``run()`` is simply called.
+
+    An interrupt is never lost, whatever the machine's load: one that arrives before the helper
+    has begun keeps ``run()`` from starting at all, and ``cancel()`` is called again and again
+    until the helper has returned, because a solver's stop request can be a no-op before its
+    solve has really begun (CP-SAT's ``StopSearch`` does nothing until ``Solve`` has built its
+    internal wrapper; HiGHS may reset a cancel on ``run``). At worst the solve's own time limit
+    ends it. A second Ctrl-C meanwhile does not cut this clean-up short."""
     if threading.current_thread() is not threading.main_thread():
         return run()
     box: dict[str, Any] = {}
+    stop = threading.Event()
 
     def work() -> None:
+        if stop.is_set():  # interrupted before the solver started: do not start it
+            return
         try:
             box["value"] = run()
         except BaseException as e:  # re-raised in the caller's thread
             box["error"] = e
 
     t = threading.Thread(target=work, name="matap-solve", daemon=True)
-    t.start()
     try:
+        t.start()
         while t.is_alive():
             t.join(0.2)
-    except KeyboardInterrupt:
-        cancel()
-        t.join()
-        raise
+    except KeyboardInterrupt as e:
+        stop.set()
+        _stop_until_done(t, cancel)
+        raise e
     if "error" in box:
         raise box["error"]
     return box["value"]
+
+
+def _stop_until_done(t: threading.Thread, cancel: Callable[[], Any]) -> None:
+    """Call ``cancel()`` until the helper ``t`` has ended (each call is cheap and a no-op once
+    the solver has stopped); further Ctrl-Cs meanwhile are ignored."""
+    while True:
+        try:
+            while t.is_alive():
+                try:
+                    cancel()
+                except Exception:  # a solver that is not (or no longer) running
+                    pass
+                t.join(0.05)
+            return
+        except KeyboardInterrupt:
+            continue
 
 
 def highs_solver(**kw: Any) -> Any:

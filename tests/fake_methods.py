@@ -13,15 +13,17 @@ def slow_fcfs(inst, objective, *, time_limit=None, seed=0, **kw):
 
 
 def wait_fcfs(inst, objective, *, time_limit=None, seed=0, **kw):
-    """fcfs after waiting (up to 120 s): writes ``$MATAP_TEST_MARKERS/started-PID`` first, so
-    that a test knows the job is in flight without guessing how fast the machine is."""
+    """fcfs after waiting (up to 600 s, longer than any test's own timeouts together, so that the
+    job is still in flight whenever the test acts, however loaded the machine): writes
+    ``$MATAP_TEST_MARKERS/started-PID`` first, so that a test knows the job is in flight without
+    guessing how fast the machine is. The tests end it (SIGINT or SIGKILL)."""
     import os
     from pathlib import Path
 
     d = os.environ.get("MATAP_TEST_MARKERS")
     if d:
         Path(d, f"started-{os.getpid()}").write_text("")
-    t_end = time.monotonic() + 120
+    t_end = time.monotonic() + 600
     while time.monotonic() < t_end:
         time.sleep(0.05)
     return solve_fcfs(inst, objective, time_limit=time_limit, seed=seed, **kw)

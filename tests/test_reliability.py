@@ -198,6 +198,14 @@ def insts(tmp_path: Path) -> Path:
     return d
 
 
+def _methods_stored(out: Path) -> list[str]:
+    """The methods of the complete rows in ``out/results.csv`` so far (none while it is absent)."""
+    try:
+        return [r["method"] for r in _csv_rows(out / "results.csv") if r.get("end") == "ok"]
+    except FileNotFoundError:
+        return []
+
+
 def _big_instance(path: Path) -> Path:
     from matap import datacenter as dc
 
@@ -249,6 +257,8 @@ def test_ctrl_c_during_bench_stores_no_row_for_the_interrupted_job(tmp_path: Pat
                 "--time-limit", "300", "--out", "b", "--no-progress", "--workers", workers],
                tmp_path, cpsat_marker=str(marker))
     wait_for(marker.exists, "the CP-SAT solve to start")
+    # with 2 workers fcfs and cpsat run side by side: wait for fcfs's row too, however slow
+    wait_for(lambda: "fcfs" in _methods_stored(tmp_path / "b"), "the fcfs row")
     os.killpg(p.pid, signal.SIGINT)
     out, err = p.communicate(timeout=TIMEOUT)
     assert p.returncode == 130, (p.returncode, err)
@@ -295,6 +305,67 @@ def test_sigterm_during_a_solve_exits_143_with_one_line(tmp_path: Path):
     assert p.returncode == 143, (p.returncode, err)
     assert len(err.strip().splitlines()) == 1 and "interrupted" in err
     assert not (tmp_path / "plan.json").exists()
+
+
+def test_an_interrupt_before_the_solver_has_really_started_is_not_lost():
+    """CP-SAT's ``StopSearch`` does nothing until ``Solve`` has built its internal wrapper (and
+    HiGHS may reset a cancel when ``run`` begins), so a Ctrl-C in that window (wide on a loaded
+    machine) used to be lost: the solve ran on to its time limit. The solver here behaves the same
+    way, and it starts only after the first stop request was lost; the interrupt must still stop
+    it (the verdict is how it ended, never how long it took)."""
+    import _thread
+    import threading
+
+    from matap.interrupts import run_cancellable
+
+    running, stopped, lost = threading.Event(), threading.Event(), threading.Event()
+    ended: list[str] = []
+
+    def run() -> str:
+        _thread.interrupt_main()  # Ctrl-C: the main thread is waiting on this helper
+        lost.wait(TIMEOUT)  # the solver starts only once a stop request has been lost
+        running.set()
+        ended.append("stopped" if stopped.wait(TIMEOUT) else "ran on to its time limit")
+        return ended[-1]
+
+    def cancel() -> None:  # a no-op until the solver runs, as CP-SAT's StopSearch
+        if running.is_set():
+            stopped.set()
+        else:
+            lost.set()
+
+    with pytest.raises(KeyboardInterrupt):
+        run_cancellable(run, cancel)
+    assert lost.is_set() and ended == ["stopped"]
+
+
+def test_ctrl_c_while_the_command_is_still_importing(tmp_path: Path):
+    """SIGINT while ``import matap`` runs (about 0.5 s, longer under load), before ``main`` can
+    catch anything: one line and exit 130, no traceback. The interrupt is made to arrive there
+    (the import of numpy), not timed."""
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(
+        "import os, signal, sys\n"
+        "class Trip:\n"
+        "    done = False\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'numpy' and not Trip.done:\n"
+        "            Trip.done = True\n"
+        "            os.kill(os.getpid(), signal.SIGINT)\n"
+        "        return None\n"
+        "sys.meta_path.insert(0, Trip())\n")
+    paths = [str(site), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
+    r = subprocess.run([sys.executable, "-m", "matap", "solve", "nofile.json", "--method", "fcfs",
+                        "--objective", "cmax"], cwd=tmp_path, env=env, capture_output=True,
+                       text=True, timeout=TIMEOUT)
+    assert r.returncode == 130, (r.returncode, r.stderr[-2000:])
+    assert r.stderr.strip().splitlines() == ["matap: interrupted"] and r.stdout == ""
+    # the library itself is left alone: there an interrupt is the caller's KeyboardInterrupt
+    r = subprocess.run([sys.executable, "-c", "import matap"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=TIMEOUT)
+    assert r.returncode != 0 and "KeyboardInterrupt" in r.stderr
 
 
 def test_torn_row_is_dropped_and_recomputed(insts: Path, tmp_path: Path):
@@ -659,7 +730,7 @@ def test_every_bench_preset_refuses_a_locked_folder(tmp_path: Path, preset: str)
     """Another process holds the folder (ResultStore's lock): any bench into it is refused
     with the holder's pid, before any job runs."""
     code = ("import sys, time; from pathlib import Path; from matap.bench.store import lock_folder;"
-            "lock_folder(Path(sys.argv[1])); print('locked', flush=True); time.sleep(120)")
+            "lock_folder(Path(sys.argv[1])); print('locked', flush=True); time.sleep(600)")
     (tmp_path / "b").mkdir()
     holder = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "b")],
                               stdout=subprocess.PIPE, text=True)
