@@ -1,0 +1,5 @@
+"""Alias of ``python -m matap.bench.studies.external`` (the command line the issues and notes cite)."""
+from matap.bench.studies.external import main
+
+if __name__ == "__main__":
+    raise SystemExit(main())
