@@ -42,6 +42,18 @@ def command_line(argv: Sequence[str] | None = None) -> str:
     return shlex.join(args)
 
 
+def study_command(module: str, argv: Sequence[str] | None = None) -> str:
+    """``python -m MODULE ARGS`` for a study, without its ``--note TEXT`` (the note goes below
+    the command in the report, not into it). ``argv``: the study's arguments (default
+    ``sys.argv[1:]``)."""
+    args = list(argv if argv is not None else sys.argv[1:])
+    if "--note" in args:
+        k = args.index("--note")
+        del args[k:k + 2]
+    args = [x for x in args if not x.startswith("--note=")]
+    return command_line(["python", "-m", module, *args])
+
+
 def _relative(path: Path) -> str:
     try:
         return str(path.resolve().relative_to(Path.cwd().resolve()))

@@ -29,7 +29,7 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
-from matap.bench.header import command_line, machine_line
+from matap.bench.header import machine_line, study_command
 
 FIELDS = ["tickets", "seed", "n_tasks", "method", "objective", "status", "value", "bound",
           "gap_pct", "time_s", "time_limit", "workers"]
@@ -250,12 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     csv_path, out = Path(a.csv), Path(a.out)
     rows = read_rows(csv_path)
     done = {_key(r) for r in rows}
-    args = list(argv if argv is not None else sys.argv[1:])
-    if "--note" in args:  # the note goes below the command, not into it
-        k = args.index("--note")
-        del args[k:k + 2]
-    args = [x for x in args if not x.startswith("--note=")]
-    command = command_line(["python", "-m", "matap.bench.studies.exact_scaling", *args])
+    command = study_command("matap.bench.studies.exact_scaling", argv)
     stopped: dict[tuple[str, str], int] = {}
     fails: dict[tuple[str, str], int] = {}
 

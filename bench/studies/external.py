@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from matap.bench.header import command_line, machine_line
+from matap.bench.header import machine_line, study_command
 
 # TSPLIB optimal tour lengths (TSPLIB 95 "solutions" page, Reinelt).
 TSP_OPT = {
@@ -286,12 +286,7 @@ def main(argv: list[str] | None = None) -> int:
         with csv_path.open(newline="") as f:
             rows = list(csv.DictReader(f))
     done = {_key(r) for r in rows}
-    args = list(argv if argv is not None else sys.argv[1:])
-    if "--note" in args:  # the note goes below the command, not into it
-        k = args.index("--note")
-        del args[k:k + 2]
-    args = [x for x in args if not x.startswith("--note=")]
-    command = command_line(["python", "-m", "matap.bench.studies.external", *args])
+    command = study_command("matap.bench.studies.external", argv)
     new = not csv_path.exists()
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     with csv_path.open("a", newline="") as f:

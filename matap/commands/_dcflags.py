@@ -19,6 +19,26 @@ def parse_profile(name: str, where: str = "--profile") -> dc.DatacenterParams:
     return dc.PROFILES[name]
 
 
+def _pairs(text: str, where: str, form: str, what: str, known: tuple[str, ...], case):
+    """The ``KEY=VALUE`` items of a comma-separated flag, each key checked: known (``case``
+    normalises it first) and given once. Yields (key, value text)."""
+    seen: set[str] = set()
+    for item in str(text).split(","):
+        item = item.strip()
+        if not item:
+            continue
+        key, eq, val = item.partition("=")
+        key = case(key.strip())
+        if not eq:
+            raise MatapInputError(f'{where}: expected {form}, got "{item}"')
+        if key not in known:
+            raise MatapInputError(f'{where}: unknown {what} "{key}" (expected {", ".join(known)})')
+        if key in seen:
+            raise MatapInputError(f'{where}: {what} "{key}" given twice')
+        seen.add(key)
+        yield key, val
+
+
 def parse_agents(text: str | None, where: str = "--agents") -> dict[str, int]:
     """``"DR=8,HW=8,WR=3,WS=2"`` -> counts per skill (skills left out keep their default).
 
@@ -32,21 +52,7 @@ def parse_agents(text: str | None, where: str = "--agents") -> dict[str, int]:
     out = dict(dc.DEFAULT_AGENTS)
     if text is None:
         return out
-    seen: set[str] = set()
-    for item in str(text).split(","):
-        item = item.strip()
-        if not item:
-            continue
-        key, eq, val = item.partition("=")
-        key = key.strip().upper()
-        if not eq:
-            raise MatapInputError(f'{where}: expected SKILL=COUNT, got "{item}"')
-        if key not in dc.DEFAULT_AGENTS:
-            raise MatapInputError(
-                f'{where}: unknown skill "{key}" (expected {", ".join(dc.SKILLS)})')
-        if key in seen:
-            raise MatapInputError(f'{where}: skill "{key}" given twice')
-        seen.add(key)
+    for key, val in _pairs(text, where, "SKILL=COUNT", "skill", tuple(dc.SKILLS), str.upper):
         try:
             n = int(val.strip())
         except ValueError:
@@ -68,21 +74,8 @@ def parse_mix(text: str, where: str = "--mix") -> tuple[float, float, float, flo
         Unknown ticket type, repeated type, a negative or non-numeric share, or all shares 0.
     """
     share = dict.fromkeys(dc.TICKET_TYPES, 0.0)
-    seen: set[str] = set()
-    for item in str(text).split(","):
-        item = item.strip()
-        if not item:
-            continue
-        key, eq, val = item.partition("=")
-        key = key.strip().lower()
-        if not eq:
-            raise MatapInputError(f'{where}: expected TYPE=SHARE, got "{item}"')
-        if key not in share:
-            raise MatapInputError(
-                f'{where}: unknown ticket type "{key}" (expected {", ".join(dc.TICKET_TYPES)})')
-        if key in seen:
-            raise MatapInputError(f'{where}: ticket type "{key}" given twice')
-        seen.add(key)
+    for key, val in _pairs(text, where, "TYPE=SHARE", "ticket type", tuple(dc.TICKET_TYPES),
+                           str.lower):
         try:
             x = float(val)
         except ValueError:
