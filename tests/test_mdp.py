@@ -143,33 +143,31 @@ def test_single_linked_skill_is_trivially_safe():
     assert ChainStructure(inst).trivially_safe
 
 
-def test_e5_sweep_subset():
-    """8 instances of the E5 sweep (seeds 19..26: two with dead ends, none of the slow ones):
-    dead ends only with >= 2 linked skills, safe mode exact."""
-    summary = run(8, start=19, verbose=False)
+def _check_e5(summary: dict, *, expect_dead_ends: bool = True) -> None:
+    """The E5 sweep's verdict: the safe mode is exact, dead ends need >= 2 linked skills, and
+    (where the sampled instances include one) E5 is false."""
     assert summary["safe_mode_mismatches"] == 0
     for k, b in summary["by_linked_skills"].items():
         if int(k) <= 1:
             assert b["with_dead_ends"] == 0
-    assert summary["instances_with_dead_ends"] >= 1  # E5 is false
+    if expect_dead_ends:
+        assert summary["instances_with_dead_ends"] >= 1  # E5 is false
+
+
+def test_e5_sweep_subset():
+    """8 instances of the E5 sweep (seeds 19..26: two with dead ends, none of the slow ones)."""
+    _check_e5(run(8, start=19, verbose=False))
 
 
 @pytest.mark.slow
 def test_e5_sweep_first_60():
     """The first 60 instances of the E5 sweep (about 40 s, 3 seeds take most of it)."""
-    summary = run(60, verbose=False)
-    assert summary["safe_mode_mismatches"] == 0
-    for k, b in summary["by_linked_skills"].items():
-        if int(k) <= 1:
-            assert b["with_dead_ends"] == 0
-    assert summary["instances_with_dead_ends"] >= 1  # E5 is false
+    _check_e5(run(60, verbose=False))
 
 
 @pytest.mark.slow
 def test_e5_sweep_full():
-    summary = run(500, verbose=False)
-    assert summary["safe_mode_mismatches"] == 0
-    assert all(b["with_dead_ends"] == 0 for k, b in summary["by_linked_skills"].items() if int(k) <= 1)
+    _check_e5(run(500, verbose=False), expect_dead_ends=False)
 
 
 @settings(max_examples=60, deadline=None)
