@@ -1,9 +1,10 @@
 """The header every report starts with: the exact command that produced it and the machine it
 ran on, measured (cores, CPU model, load average) rather than written by hand.
 
-Every report writer (``bench/report.py``, ``bench/studies/exact_scaling.py``, ``bench/studies/external.py``,
-``bench/table2.py``, ``bench/studies/eval_policy.py``, ...) calls :func:`command_line` and
-:func:`machine_line`, or :func:`report_header` for both at once.
+Every report writer (``bench/report.py``, ``bench/table2.py``, ``bench/bks.py`` and every study
+in ``bench/studies/``) starts its report with :func:`report_header` (title, command, machine), or,
+for a report whose header is a sentence or a JSON field, with :func:`command_line` /
+:func:`study_command` and :func:`machine_line`.
 """
 
 from __future__ import annotations
@@ -102,9 +103,11 @@ def machine_line() -> str:
             f"{platform.release()}, Python {platform.python_version()}; {load}{busy}.")
 
 
-def report_header(title: str, command: str | None = None, *, argv: Sequence[str] | None = None
-                  ) -> list[str]:
+def report_header(title: str, command: str | None = None, *, argv: Sequence[str] | None = None,
+                  note: str = "") -> list[str]:
     """The first lines of a markdown report: title, "Produced by" with the command in a code
-    block, the machine line."""
+    block, the study's ``note`` (how its rows came, e.g. from several sittings) when given, the
+    machine line."""
     cmd = command if command is not None else command_line(argv)
-    return [f"# {title}", "", "Produced by:", "", "```", cmd, "```", "", machine_line(), ""]
+    return [f"# {title}", "", "Produced by:", "", "```", cmd, "```", "",
+            *([note, ""] if note else []), machine_line(), ""]

@@ -7,7 +7,8 @@ work from its own rows. What it promises (docs/reliability.md):
   ``FOLDER/.lock`` (the holder's pid is written inside) for as long as it is open; a second
   process gets :class:`~matap.errors.MatapInputError` naming the pid that holds it. The kernel
   releases the lock when its holder dies, so a lock file left by a dead process is simply taken
-  over.
+  over. A table with another name than ``results.csv`` (a study's ``reports/NAME.csv``, beside
+  other studies' tables in one folder) is locked on its own, by ``FOLDER/.NAME.lock``.
 - **A row counts only when it is complete.** Every row ends with the commit column ``end`` =
   ``ok`` and is appended with one ``write`` and an ``fsync``; when the table is opened, a row
   without its marker (a torn last line of a killed run), with missing or extra fields, or that
@@ -52,9 +53,10 @@ END = "end"
 _HELD: dict[str, tuple[int, int]] = {}  # lock path -> (fd, users) for the locks this process holds
 
 
-def lock_folder(folder: Path) -> str:
-    """Take the exclusive lock of ``folder`` for this process; returns its key for
-    :func:`unlock_folder`. Re-entrant within one process.
+def lock_folder(folder: Path, table: str | None = None) -> str:
+    """Take the exclusive lock of ``folder`` (or, with ``table``, of the file ``folder/table``
+    alone) for this process; returns its key for :func:`unlock_folder`. Re-entrant within one
+    process.
 
     Raises
     ------
@@ -63,7 +65,9 @@ def lock_folder(folder: Path) -> str:
     """
     import fcntl
 
-    path = folder / ".lock"
+    path = folder / (".lock" if table is None else f".{table}.lock")
+    what, rule = ((folder, "one run per output folder") if table is None else
+                  (folder / table, "one run per result file"))
     key = str(path.resolve())
     if key in _HELD:
         fd, users = _HELD[key]
@@ -89,8 +93,8 @@ def lock_folder(folder: Path) -> str:
         if len(holder) > 1 and holder[1] != socket.gethostname():
             who += f" on {holder[1]}"
         raise MatapInputError(
-            f"{str(folder)!r} is in use by {who} (one run per output folder); wait for it to "
-            f"end or choose another folder") from None
+            f"{str(what)!r} is in use by {who} ({rule}); wait for it to end or choose another "
+            f"{'folder' if table is None else 'file'}") from None
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
     _HELD[key] = (fd, 1)
@@ -120,6 +124,9 @@ class ResultStore:
         The table's columns (the commit column ``end`` is added last).
     key
         Columns that identify a row; a later row with the same key replaces an earlier one.
+    name
+        The table's file in ``folder``; ``results.csv`` locks the whole folder (the bench's
+        output folder), any other name only itself (``.NAME.lock``).
     valid
         Extra check of a stored row (e.g. numbers that parse); rejected rows are dropped.
     drop
@@ -142,7 +149,7 @@ class ResultStore:
         self.columns = [c for c in columns if c != END] + [END]
         self.key_columns = tuple(key)
         self.path = self.folder / name
-        self._lock = lock_folder(self.folder)
+        self._lock = lock_folder(self.folder, None if name == "results.csv" else name)
         try:
             self.rows: dict[tuple, dict[str, str]] = {}
             stored = self._read(valid)
@@ -212,6 +219,19 @@ class ResultStore:
                 return f"{name}={old or 'none'} (now {'none' if now in (None, '') else now})"
         return None
 
+    def refuse_other_settings(self, wanted: Iterable[tuple[tuple, Mapping[str, Any]]],
+                              normal: Callable[[str, Any], Any] | None = None, *,
+                              hint: str = "choose another file") -> None:
+        """Raise :class:`~matap.errors.MatapInputError` (one line naming the key and the
+        :meth:`mismatch`, then ``hint``) for the first ``(key, settings)`` of ``wanted`` whose
+        stored row was made with other settings; rows not stored yet are fine."""
+        for key, settings in wanted:
+            row = self.rows.get(tuple(str(k) for k in key))
+            diff = None if row is None else self.mismatch(row, settings, normal)
+            if diff:
+                raise MatapInputError(f"{str(self.path)!r} holds rows made with other settings "
+                                      f"({' '.join(str(k) for k in key)}: {diff}); {hint}")
+
     # ------------------------------------------------------------------ writing
     def _line(self, row: Mapping[str, Any]) -> str:
         buf = io.StringIO()
@@ -255,6 +275,17 @@ class ResultStore:
 
     def __del__(self) -> None:
         self.close()
+
+
+def as_number(_name: str, v: Any) -> Any:
+    """A :meth:`ResultStore.mismatch` normaliser: numbers compare as numbers (``60`` ==
+    ``60.0``), anything else as text, empty as None."""
+    if v in (None, ""):
+        return None
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return str(v)
 
 
 def parse_line(line: str) -> list[str] | None:

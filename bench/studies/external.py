@@ -18,21 +18,25 @@ above it, is flagged: either would mean a mapping error.
 
 Beside the exact models, the constructive and anytime methods (``greedy``, ``ls``, ``lns``)
 run with the same limit; on the minimum-latency instances of 42+ nodes every method gets
-``--mlp-limit`` (60 s). Run (about 40 minutes on 2 cores; resumable through the CSV)::
+``--mlp-limit`` (60 s). Run (about 40 minutes on 2 cores)::
 
     python -m matap.bench.studies.external
+
+Resumable: the rows are a :class:`~matap.bench.store.ResultStore` (``--csv``, one row per
+instance, objective and method, committed one by one), so a killed run loses only the row in
+flight and a restart computes only what is missing; a row stored with another ``time_limit``
+than the run plans is refused (one line naming it), never reused. One run per CSV at a time.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from matap.bench.header import machine_line, study_command
+from matap.bench.header import report_header, study_command
 
 # TSPLIB optimal tour lengths (TSPLIB 95 "solutions" page, Reinelt).
 TSP_OPT = {
@@ -149,13 +153,8 @@ def write_report(rows: list[dict[str, str]], planned: list[dict[str, Any]], out:
                  command: str, note: str = "") -> None:
     by = {_key(r): r for r in rows}
     lines = [
-        "# External benchmarks: classic problems as special cases of MATAP",
-        "",
-        f"Produced by: `{command}`",
-        "",
-        *([note, ""] if note else []),
-        machine_line(),
-        "",
+        *report_header("External benchmarks: classic problems as special cases of MATAP",
+                       command, note=note),
         "Instances from `shared/benchmarks/external/` imported with `matap import` (MAPPING.md):"
         " TSPLIB with the closing task RET (`--return`): `cmax` = tour length (TSP/ATSP), "
         "`csum` = minimum latency with the return (traveling repairman); Vallada-Ruiz: `cmax` = "
@@ -281,35 +280,29 @@ def main(argv: list[str] | None = None) -> int:
                         tuple(m for m in a.heuristics.split(",") if m), a.mlp_limit,
                         set(a.only.split(",")) if a.only else None)
     csv_path, out = Path(a.csv), Path(a.out)
-    rows: list[dict[str, str]] = []
-    if csv_path.exists():
-        with csv_path.open(newline="") as f:
-            rows = list(csv.DictReader(f))
-    done = {_key(r) for r in rows}
     command = study_command("matap.bench.studies.external", argv)
-    new = not csv_path.exists()
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
-    with csv_path.open("a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS)
-        if new:
-            w.writeheader()
+    from matap.bench.store import ResultStore, as_number
+
+    with ResultStore(csv_path.parent, FIELDS, ("instance", "objective", "method"),
+                     name=csv_path.name) as store:
+        store.refuse_other_settings(((_key(r), {"time_limit": r["time_limit"]}) for r in planned),
+                                    as_number, hint="choose another --csv, or the limits it was "
+                                    "made with")
         for r in planned:
-            if _key(r) in done:
+            if _key(r) in store:
                 continue
             t0 = time.time()
-            row = {k: str(v) for k, v in run_one(r).items()}
-            w.writerow(row)
-            f.flush()
-            rows.append(row)
-            done.add(_key(row))
+            row = store.add({k: str(v) for k, v in run_one(r).items()})
             print(f"{row['instance']} {row['objective']} {row['method']}: {row['status']} "
                   f"{row['value']} (bound {row['bound']}, published {row['published']}) "
                   f"{time.time() - t0:.1f} s", flush=True)
-            write_report(rows, planned, out, command, a.note)
-    write_report(rows, planned, out, command, a.note)
+            write_report(list(store.rows.values()), planned, out, command, a.note)
+        write_report(list(store.rows.values()), planned, out, command, a.note)
     print(f"wrote {out}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from matap.bench.studies import run
+
+    sys.exit(run(main, "external"))

@@ -1,0 +1,105 @@
+"""The studies resume through the one result writer (matap.bench.store.ResultStore): a killed
+run's torn last row is dropped and computed again, complete rows are kept as they are, and a
+second run into the same result file is refused with one line naming the pid that holds it."""
+
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from matap.bench.studies import external
+
+TIMEOUT = 120  # bounds a test's running time, never its verdict
+
+EXT = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "external"
+if not EXT.exists():  # CI lays shared/ beside the checkout
+    EXT = Path("/work/shared/benchmarks/external")
+
+# Each study on a tiny piece of work (two rows), with the result file and report in the test's
+# folder: (module, arguments, the study's key columns).
+STUDIES = {
+    "external": (external, ["--only", "I_6_2_S_1-9_1", "--heuristics", "greedy",
+                            "--mip-max-tasks", "0", "--small-limit", "5"],
+                 ("instance", "objective", "method")),
+}
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _args(name: str, tmp_path: Path) -> list[str]:
+    return [*STUDIES[name][1], "--csv", str(tmp_path / "r.csv"), "--out", str(tmp_path / "r.md")]
+
+
+def _needs(name: str) -> None:
+    if name == "external" and not EXT.exists():
+        pytest.skip("external benchmark files not present")
+
+
+@pytest.mark.parametrize("name", sorted(STUDIES))
+def test_a_torn_last_row_is_computed_again_and_complete_rows_are_kept(name: str, tmp_path: Path):
+    _needs(name)
+    module, _, key = STUDIES[name]
+    csv_path = tmp_path / "r.csv"
+    assert module.main(_args(name, tmp_path)) == 0
+    first = _rows(csv_path)
+    assert len(first) == 2 and {r["end"] for r in first} == {"ok"}
+    # a kill in the middle of the last write: the line lacks its commit marker; and a mark on
+    # the first row, kept only if that row is not computed again
+    lines = csv_path.read_text().splitlines(keepends=True)
+    lines[1] = lines[1].replace(f",{first[0]['status']},", ",kept-as-stored,", 1)
+    lines[-1] = lines[-1][: len(lines[-1]) // 2]
+    csv_path.write_text("".join(lines))
+    assert module.main(_args(name, tmp_path)) == 0
+    again = {tuple(r[c] for c in key): r for r in _rows(csv_path)}
+    assert len(again) == 2 and {r["end"] for r in again.values()} == {"ok"}
+    assert again[tuple(first[0][c] for c in key)]["status"] == "kept-as-stored"
+    last = again[tuple(first[1][c] for c in key)]
+    assert last["status"] == first[1]["status"] and last["tasks" if name == "external"
+                                                        else "n_tasks"] != ""
+    report = (tmp_path / "r.md").read_text()
+    assert report.splitlines()[2] == "Produced by:" and "Machine:" in report
+
+
+@pytest.mark.parametrize("name", sorted(STUDIES))
+def test_a_second_run_on_the_same_result_file_is_refused_with_the_holder_pid(name: str,
+                                                                             tmp_path: Path):
+    module = STUDIES[name][0].__name__
+    code = ("import sys, time; from pathlib import Path; from matap.bench.store import ResultStore;"
+            "st = ResultStore(Path(sys.argv[1]), ['k'], ['k'], name='r.csv');"
+            "print('locked', flush=True); time.sleep(600)")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        r = subprocess.run([sys.executable, "-m", module, *_args(name, tmp_path)],
+                           capture_output=True, text=True, timeout=TIMEOUT,
+                           env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+        assert str(holder.pid) in lines[0] and "r.csv" in lines[0]
+        assert not (tmp_path / "r.md").exists()  # nothing ran
+        # another table in the same folder is not held
+        from matap.bench.store import ResultStore
+
+        with ResultStore(tmp_path, ["k"], ["k"], name="other.csv") as st:
+            st.add({"k": "a"})
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_external_refuses_rows_stored_with_another_time_limit(tmp_path: Path):
+    _needs("external")
+    assert external.main(_args("external", tmp_path)) == 0
+    from matap.errors import MatapInputError
+
+    with pytest.raises(MatapInputError, match="time_limit=5.0 \\(now 7"):
+        external.main([*_args("external", tmp_path), "--small-limit", "7"])
