@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from matap.bench.studies import external
+from matap.bench.studies import exact_scaling, external
 
 TIMEOUT = 120  # bounds a test's running time, never its verdict
 
@@ -26,6 +26,10 @@ STUDIES = {
     "external": (external, ["--only", "I_6_2_S_1-9_1", "--heuristics", "greedy",
                             "--mip-max-tasks", "0", "--small-limit", "5"],
                  ("instance", "objective", "method")),
+    "exact_scaling": (exact_scaling, ["--sizes", "1", "--seeds", "2", "--methods", "cpsat",
+                                      "--objectives", "cmax", "--time-limit", "5",
+                                      "--workers", "1"],
+                      ("tickets", "seed", "method", "objective")),
 }
 
 
@@ -103,3 +107,11 @@ def test_external_refuses_rows_stored_with_another_time_limit(tmp_path: Path):
 
     with pytest.raises(MatapInputError, match="time_limit=5.0 \\(now 7"):
         external.main([*_args("external", tmp_path), "--small-limit", "7"])
+
+
+def test_exact_scaling_refuses_rows_stored_with_another_time_limit(tmp_path: Path):
+    assert exact_scaling.main(_args("exact_scaling", tmp_path)) == 0
+    from matap.errors import MatapInputError
+
+    with pytest.raises(MatapInputError, match="time_limit=5.0 \\(now 7"):
+        exact_scaling.main([*_args("exact_scaling", tmp_path), "--time-limit", "7"])

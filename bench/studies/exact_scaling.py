@@ -5,9 +5,12 @@ each exact method runs with a time limit (60 s by default); the report gives, pe
 instances each method proved optimal, the median time to prove, and the gap
 100 (value - bound) / value where it did not.
 
-Resumable: every finished run is appended to the CSV at once, and a restart with the same
-arguments skips the rows already there. A method that proves no instance of two consecutive
-sizes (``--stop-after``) is not run on larger ones for that objective; the report says so.
+Resumable: the rows are a :class:`~matap.bench.store.ResultStore` (``--csv``; each finished
+run is committed at once, a torn row of a killed run is dropped and run again), and a restart
+with the same arguments skips the rows already there; a row stored with another
+``--time-limit`` is refused (one line), never reused. One run per CSV at a time. A method that
+proves no instance of two consecutive sizes (``--stop-after``) is not run on larger ones for
+that objective; the report says so.
 The report is rewritten after every row, so partial results are always complete as far as
 they go.
 
@@ -19,7 +22,6 @@ Run (about an hour at most on 2 cores)::
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import platform
 import statistics
@@ -29,7 +31,7 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
-from matap.bench.header import machine_line, study_command
+from matap.bench.header import cpu_model, report_header, study_command
 
 FIELDS = ["tickets", "seed", "n_tasks", "method", "objective", "status", "value", "bound",
           "gap_pct", "time_s", "time_limit", "workers"]
@@ -45,14 +47,6 @@ def _parse_sizes(text: str) -> list[int]:
         elif part:
             out.append(int(part))
     return out
-
-
-def read_rows(path: Path) -> list[dict[str, str]]:
-    """Rows already in the CSV (empty when it does not exist)."""
-    if not path.exists():
-        return []
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def _key(r: dict[str, Any]) -> tuple[int, int, str, str]:
@@ -92,16 +86,6 @@ def run_one(n: int, seed: int, method: str, objective: str, time_limit: float,
     }
 
 
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def _fnum(x: str) -> float | None:
     return float(x) if x not in ("", None) else None
 
@@ -114,13 +98,8 @@ def write_report(rows: list[dict[str, str]], out: Path, *, command: str, note: s
     """The markdown report of the rows so far (missing rows are named)."""
     by = {_key(r): r for r in rows}
     lines = [
-        "# Exact methods on data-center instances: time to prove optimality",
-        "",
-        f"Produced by: `{command}`",
-        "",
-        machine_line(),
-        "",
-        *([note, ""] if note else []),
+        *report_header("Exact methods on data-center instances: time to prove optimality",
+                       command, note=note),
         f"Instances: `matap.datacenter.generate(N, agents={AGENTS}, seed=S, "
         f"params=profile({profile!r}))` for N = "
         f"{sizes[0]}..{sizes[-1]} tickets and S in {seeds} (the same as `matap generate --tickets "
@@ -129,7 +108,7 @@ def write_report(rows: list[dict[str, str]], out: Path, *, command: str, note: s
         "CBC and HiGHS their defaults.",
         "",
         "**Caveat on timings:** this machine has 2 cores "
-        f"({_cpu_name()}, Python {platform.python_version()}, "
+        f"({cpu_model()}, Python {platform.python_version()}, "
         f"ortools {version('ortools')}, PuLP {version('pulp')}, highspy {version('highspy')}), "
         "shared with other engineers' work while this ran (and, for part of the run, with this "
         "project's other benchmarks; the script resumes from its CSV, so rows may come from "
@@ -248,23 +227,25 @@ def main(argv: list[str] | None = None) -> int:
     methods = [m for m in a.methods.split(",") if m]
     objectives = [o for o in a.objectives.split(",") if o]
     csv_path, out = Path(a.csv), Path(a.out)
-    rows = read_rows(csv_path)
-    done = {_key(r) for r in rows}
     command = study_command("matap.bench.studies.exact_scaling", argv)
     stopped: dict[tuple[str, str], int] = {}
     fails: dict[tuple[str, str], int] = {}
 
-    def report() -> None:
-        write_report(rows, out, command=command, note=a.note, sizes=sizes, seeds=seeds,
-                     methods=methods, objectives=objectives, time_limit=a.time_limit,
-                     stopped=stopped, stop_after=a.stop_after, profile=a.profile)
+    from matap.bench.store import ResultStore, as_number
 
-    new_file = not csv_path.exists()
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
-    with csv_path.open("a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS)
-        if new_file:
-            w.writeheader()
+    with ResultStore(csv_path.parent, FIELDS, ("tickets", "seed", "method", "objective"),
+                     name=csv_path.name) as store:
+        store.refuse_other_settings(
+            (((n, s, m, o), {"time_limit": a.time_limit}) for n in sizes for s in seeds
+             for m in methods for o in objectives), as_number,
+            hint="choose another --csv, or the --time-limit it was made with")
+
+        def report() -> None:
+            write_report(list(store.rows.values()), out, command=command, note=a.note,
+                         sizes=sizes, seeds=seeds, methods=methods, objectives=objectives,
+                         time_limit=a.time_limit, stopped=stopped, stop_after=a.stop_after,
+                         profile=a.profile)
+
         for n in sizes:
             for obj in objectives:
                 for m in methods:
@@ -272,17 +253,12 @@ def main(argv: list[str] | None = None) -> int:
                         continue
                     proved_any = False
                     for s in seeds:
-                        if (n, s, m, obj) in done:
-                            r = next(r for r in rows if _key(r) == (n, s, m, obj))
-                        else:
+                        r = store.get((str(n), str(s), m, obj))
+                        if r is None:
                             t0 = time.time()
-                            r = {k: str(v) for k, v in
-                                 run_one(n, s, m, obj, a.time_limit, a.workers,
-                                         a.profile).items()}
-                            w.writerow(r)
-                            f.flush()
-                            rows.append(r)
-                            done.add(_key(r))
+                            r = store.add({k: str(v) for k, v in
+                                           run_one(n, s, m, obj, a.time_limit, a.workers,
+                                                   a.profile).items()})
                             print(f"N={n} seed={s} {m} {obj}: {r['status']} {r['value']} "
                                   f"bound {r['bound']} in {r['time_s']} s "
                                   f"(wall {time.time() - t0:.1f})", flush=True)
@@ -291,10 +267,12 @@ def main(argv: list[str] | None = None) -> int:
                     fails[(m, obj)] = 0 if proved_any else fails.get((m, obj), 0) + 1
                     if fails[(m, obj)] >= a.stop_after:
                         stopped[(m, obj)] = n
-    report()
+        report()
     print(f"wrote {out}", flush=True)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from matap.bench.studies import run
+
+    sys.exit(run(main, "exact_scaling"))
