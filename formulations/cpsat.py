@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 from ortools.sat.python import cp_model
 
+from matap.anytime import Trace
 from matap.instance import Instance
 from matap.mdp import InfeasibleInstance, check_objective
 from matap.methods import MIN_SOLVER_TIME
@@ -441,11 +442,34 @@ def read_plan(cpm: CpModel, solver: cp_model.CpSolver, inst: Instance) -> Plan |
     return C.plan_from_successors(inst, nxt)
 
 
+def _trace_callback(tr: Trace, cpm: CpModel, solver: cp_model.CpSolver, inst: Instance,
+                    objective: str, start_value: float | None) -> cp_model.CpSolverSolutionCallback:
+    """Record the start plan's value and the static bound now, then (during the search) each
+    solution's evaluator value with the bound at that moment, and each bound improvement."""
+    static = float(cpm.info["static_bound_scaled"])
+    tr.add(start_value, static / cpm.scale)
+
+    class _Cb(cp_model.CpSolverSolutionCallback):
+        def on_solution_callback(self) -> None:
+            plan = read_plan(cpm, self, inst)
+            sch = evaluate(inst, plan) if plan is not None else None
+            b = self.BestObjectiveBound()
+            tr.add(float(sch.objective(objective)) if sch is not None and sch.feasible else None,
+                   max(static, b) / cpm.scale if math.isfinite(b) else None)
+
+    def on_bound(b: float) -> None:
+        if math.isfinite(b):
+            tr.add(None, max(static, float(b)) / cpm.scale)
+
+    solver.best_bound_callback = on_bound
+    return _Cb()
+
+
 def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
           workers: int | None = None, precheck: bool = True, symmetry: bool = True,
           no_overlap: bool = True, cumulative: bool = True, use_enum_hint: bool | None = None,
           max_digits: int = 3, presolve: bool | None = None, log: bool = False,
-          hint: str | Plan | None = None, flow: bool | None = None) -> Result:
+          hint: str | Plan | None = None, flow: bool | None = None, trace: bool = False) -> Result:
     """Solve with CP-SAT.
 
     Options: ``workers`` (threads, default: the machine's cores), ``precheck`` (run the exact
@@ -458,10 +482,13 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     run with a fifth of the time limit, or a :class:`~matap.plan.Plan`; default the best fast
     method, :func:`matap.formulations._common.start_plan`). The hint is the solver's first
     solution and bounds the time windows; it never changes the optimum. ``flow``: the csum flow
-    rows (:func:`_flow_rows`; default on up to :data:`FLOW_MAX_ARCS` arcs).
+    rows (:func:`_flow_rows`; default on up to :data:`FLOW_MAX_ARCS` arcs). ``trace``: record
+    the start plan, every solution and bound improvement of the search (a solution callback and
+    CP-SAT's best-bound callback) as ``meta["trace"]`` (:mod:`matap.anytime`); it changes no plan.
     """
     check_objective(objective)
     t0 = time.perf_counter()
+    tr = Trace(t0) if trace else None
     triv = C.trivial_result("cpsat", inst, objective, t0)
     if triv is not None:
         return triv
@@ -471,7 +498,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
         if use_enum_hint is None:
             use_enum_hint = inst.n_tasks <= 7
         try:
-            ub_plan, _, hint_src = C.start_plan(inst, objective, hint,
+            ub_plan, ub_start, hint_src = C.start_plan(inst, objective, hint,
                                                 time_limit=C.hint_time(time_limit), seed=seed,
                                                 use_enum=use_enum_hint, enum_time=0.5)
         except InfeasibleInstance:
@@ -495,7 +522,11 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     prm.cp_model_presolve = bool(presolve)
     from matap.interrupts import cpsat_solve
 
-    st = cpsat_solve(solver, cpm.model)  # Ctrl-C: KeyboardInterrupt, never a result
+    callback = None
+    if tr is not None:
+        callback = _trace_callback(tr, cpm, solver, inst, objective,
+                                   ub_start if ub_plan is not None else None)
+    st = cpsat_solve(solver, cpm.model, callback)  # Ctrl-C: KeyboardInterrupt, never a result
     extra: dict[str, Any] = dict(cpm.info)
     extra["hint"] = hint_src
     extra["workers"] = int(prm.num_workers)
@@ -543,4 +574,6 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
         status = "optimal"
     else:
         status = "feasible"
+    if tr is not None:
+        extra["trace"] = tr.finish(value, bound, elapsed)
     return Result("cpsat", objective, plan, value, bound, status, elapsed, extra)

@@ -28,6 +28,7 @@ import time
 import numpy as np
 from ortools.sat.python import cp_model
 
+from matap.anytime import Trace
 from matap.graph import link_components
 from matap.instance import Instance
 from matap.interrupts import cpsat_solve
@@ -219,7 +220,8 @@ class _Windows:
 
 def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
           hint: str | Plan | None = "ls", window: int = 8, repair_time: float = 1.0,
-          workers: int = 1, max_digits: int = 3, iterations: int | None = None) -> Result:
+          workers: int = 1, max_digits: int = 3, iterations: int | None = None,
+          trace: bool = False) -> Result:
     """Large-neighbourhood search (module docstring).
 
     Parameters
@@ -239,6 +241,10 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
         CP-SAT threads per repair (default 1).
     iterations
         Stop after this many repairs (for tests; the time limit still applies).
+    trace
+        Record the start's value (once the start and the bound are known) and every improving
+        repair as ``meta["trace"]`` (:mod:`matap.anytime`; the bound is the combinatorial one
+        throughout). It changes no plan.
     """
     check_objective(objective)
     t0 = time.perf_counter()
@@ -258,6 +264,9 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     win = _Windows(inst, rng, max(2, min(window, inst.n_tasks)))
     stats = {"repairs": 0, "improved": 0, "proved": 0, "timeouts": 0}
     bound = bounds.lower_bound(inst, objective)
+    tr = Trace(t0) if trace else None
+    if tr is not None:
+        tr.add(value, bound)
     td = C.TimeData.of(inst)
     while time.perf_counter() < deadline - 0.05:
         if iterations is not None and stats["repairs"] >= iterations:
@@ -300,10 +309,15 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
         if v < value - _EPS * max(1.0, abs(value)):
             stats["improved"] += 1
             plan, value = cand, v
+            if tr is not None:
+                tr.add(value)
         elif v <= value + _EPS * max(1.0, abs(value)):
             plan = cand  # a plateau move keeps the search moving
     if bound is not None:
         bound = min(bound, value)
     status = "optimal" if bound is not None and C.close(value, bound, 1e-9) else "feasible"
-    return Result("lns", objective, plan, value, bound, status, time.perf_counter() - t0,
-                  {"start": src, "start_value": start_value, "window": win.size, **stats})
+    elapsed = time.perf_counter() - t0
+    extra = {"start": src, "start_value": start_value, "window": win.size, **stats}
+    if tr is not None:
+        extra["trace"] = tr.finish(value, bound, elapsed)
+    return Result("lns", objective, plan, value, bound, status, elapsed, extra)

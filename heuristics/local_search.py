@@ -59,6 +59,7 @@ import time
 
 import numpy as np
 
+from matap.anytime import Trace
 from matap.errors import MatapInputError
 from matap.instance import Instance
 from matap.mdp import InfeasibleInstance, check_objective
@@ -186,15 +187,17 @@ class _Search:
 
     # ------------------------------------------------------------------ loop
     def run(self, start: Solution, deadline: float, iterations: int | None,
-            restart_after: int, temperature: float = 0.0) -> Solution:
+            restart_after: int, temperature: float = 0.0, trace: Trace | None = None) -> Solution:
         """Search from ``start`` until the deadline or ``iterations``; the best solution.
 
         ``temperature`` > 0 also accepts worse candidates, by a threshold drawn as in
         simulated annealing: a candidate up to ``-temp * ln(u)`` worse (u uniform) is accepted,
         with ``temp`` = ``temperature`` times the start value per task, cooling linearly to 0
-        over the budget.
+        over the budget. ``trace`` records the start's and each new best solution's value.
         """
         cur = best = start
+        if trace is not None:
+            trace.add(start.value)
         stale = 0
         it = 0
         t_start = time.perf_counter()
@@ -228,6 +231,8 @@ class _Search:
                 self.stats["accepted"] += 1
                 if improved:
                     best = cand
+                    if trace is not None:
+                        trace.add(cand.value)
                     stale = 0
                     self.stats["improved"] += 1
                     self.improved_by[self.kind] = self.improved_by.get(self.kind, 0) + 1
@@ -307,12 +312,12 @@ def _starts_from_plan(srch: _Search, plan: Plan, label: str) -> list[tuple[Solut
 
 
 def _finish(inst: Instance, objective: str, srch: _Search, start: Solution, deadline: float,
-            iterations: int | None, restart_after: int, temperature: float
-            ) -> tuple[Plan, float]:
+            iterations: int | None, restart_after: int, temperature: float,
+            trace: Trace | None = None) -> tuple[Plan, float]:
     """Run the search from ``start``; the best plan, judged by the evaluator, and its value."""
     if srch.check:
         _judge(inst, start, objective)
-    best = srch.run(start, deadline, iterations, restart_after, temperature)
+    best = srch.run(start, deadline, iterations, restart_after, temperature, trace)
     for sol in (best, start):
         plan = sol.plan()
         sch = evaluate(inst, plan)
@@ -364,7 +369,8 @@ def polish(inst: Instance, plan: Plan, objective: str, *, time_limit: float | No
 
 def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
           iterations: int | None = None, check: bool = False, restart_after: int = 400,
-          temperature: float | None = None, start: str | None = None) -> Result:
+          temperature: float | None = None, start: str | None = None,
+          trace: bool = False) -> Result:
     """Local search from the best of fcfs/spt/lpt/greedy for ``objective``.
 
     The rules start as their priority list with earliest agents; greedy as its plan (exact
@@ -374,6 +380,8 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     ``time_limit`` (default 2 s when ``iterations`` is not given either) covers the whole call,
     the starting constructions included. Status ``feasible`` (``infeasible`` with no plan when
     the instance has none); ``meta`` gives the start, its value and the search counters.
+    ``trace``: record the start's and every new best value as ``meta["trace"]`` (bound None;
+    :mod:`matap.anytime`); it changes no plan.
     """
     from .greedy import solve as greedy_solve
 
@@ -414,9 +422,13 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
         assert g.plan is not None
         starts += _starts_from_plan(srch, g.plan, "greedy")
     first, name = min(starts, key=lambda x: (x[0].value, x[0].second))
+    tr = Trace(t0) if trace else None
     plan, value = _finish(inst, objective, srch, first, deadline, iterations, restart_after,
-                          temperature)
+                          temperature, tr)
     stats = dict(srch.stats, decodes=srch.dec.decodes, steps=srch.dec.steps,
                  lean=srch.dec.lean, improved_by=srch.improved_by)
-    return Result("ls", objective, plan, value, None, "feasible", time.perf_counter() - t0,
+    elapsed = time.perf_counter() - t0
+    if tr is not None:
+        stats["trace"] = tr.finish(value, None, elapsed)
+    return Result("ls", objective, plan, value, None, "feasible", elapsed,
                   {"start": name, "start_value": first.value, **stats})

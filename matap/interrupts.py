@@ -16,10 +16,13 @@ from collections.abc import Callable
 from typing import Any
 
 
-def cpsat_solve(solver: Any, model: Any) -> Any:
-    """``solver.Solve(model)``, except that Ctrl-C raises ``KeyboardInterrupt`` (after stopping
-    the search) instead of returning the interrupted search's status."""
+def cpsat_solve(solver: Any, model: Any, callback: Any = None) -> Any:
+    """``solver.Solve(model)`` (with ``callback``, a ``CpSolverSolutionCallback``, when given),
+    except that Ctrl-C raises ``KeyboardInterrupt`` (after stopping the search) instead of
+    returning the interrupted search's status."""
     solver.parameters.catch_sigint_signal = False
+    if callback is not None:
+        return run_cancellable(lambda: solver.Solve(model, callback), solver.StopSearch)
     return run_cancellable(lambda: solver.Solve(model), solver.StopSearch)
 
 

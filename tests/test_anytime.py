@@ -1,0 +1,120 @@
+"""The anytime trace (``trace=True`` of cpsat, lns, ls; :mod:`matap.anytime`): it changes no plan
+and no value, and it is monotone with its last point the result's own.
+
+The runs compared are deterministic: cpsat with 1 worker and no time limit (it proves the
+optimum), lns from a deterministic start with a fixed number of repairs that each prove their
+window, ls in iteration mode. Each pair of runs (with and without the trace) must return the
+same plan, value and bound; the oracle for the trace's last point is the result itself.
+"""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from matap import methods
+from matap.anytime import Trace
+from matap.datacenter import generate
+from matap.errors import OptionError
+from matap.randgen import random_instance
+
+SMALL = {"DR": 2, "HW": 2, "WR": 1, "WS": 1}
+
+RUNS = {  # deterministic settings per method
+    "cpsat": {"workers": 1},
+    "lns": {"hint": "greedy", "iterations": 4, "window": 3, "time_limit": 60},
+    "ls": {"iterations": 1500},
+}
+
+
+def _instances():
+    return [("dc4s1", generate(4, agents=SMALL, seed=1)), ("dc5s2", generate(5, agents=SMALL, seed=2)),
+            ("rand3", random_instance(3, n_tasks=6))]
+
+
+def _seqs(plan):
+    return [s.tolist() for s in plan.sequences]
+
+
+def check_trace(res) -> None:
+    """The trace's promises (matap.anytime) against the result it came with."""
+    pts = res.meta["trace"]
+    assert pts, "a traced run with a plan has at least its final point"
+    times = [p[0] for p in pts]
+    values = [p[1] for p in pts]
+    bnds = [p[2] for p in pts]
+    assert all(t >= 0 for t in times)
+    assert times == sorted(times)
+    assert all(b <= a + 1e-12 for a, b in zip(values, values[1:], strict=False))
+    known = [b for b in bnds if b is not None]
+    assert all(b >= a - 1e-12 for a, b in zip(known, known[1:], strict=False))
+    assert all(b is None or b <= v + 1e-9 for v, b in zip(values, bnds, strict=True))
+    assert values[-1] == pytest.approx(res.value, rel=1e-12)
+    if res.bound is None:
+        assert bnds[-1] is None
+    else:
+        assert bnds[-1] == pytest.approx(res.bound, rel=1e-12)
+    assert times[-1] <= res.time_s + 1e-9  # the registry's clock starts just before the method's
+
+
+@pytest.mark.parametrize("name", list(RUNS))
+@pytest.mark.parametrize("objective", ["cmax", "csum"])
+def test_trace_changes_no_plan_and_is_monotone(name: str, objective: str) -> None:
+    for label, inst in _instances():
+        opts = dict(RUNS[name])
+        limit = opts.pop("time_limit", None)
+        plain = methods.solve(name, inst, objective, time_limit=limit, seed=3, **opts)
+        traced = methods.solve(name, inst, objective, time_limit=limit, seed=3, trace=True, **opts)
+        assert "trace" not in plain.meta, label
+        assert _seqs(traced.plan) == _seqs(plain.plan), label
+        assert traced.value == plain.value, label
+        assert traced.bound == plain.bound, label
+        assert traced.status == plain.status, label
+        check_trace(traced)
+
+
+def test_cpsat_trace_starts_at_the_hint_and_ends_proven() -> None:
+    inst = generate(5, agents=SMALL, seed=2)
+    res = methods.solve("cpsat", inst, "cmax", seed=0, workers=1, trace=True)
+    pts = res.meta["trace"]
+    hint = methods.solve(res.meta["hint"], inst, "cmax")
+    assert pts[0][1] == pytest.approx(hint.value)  # the start plan is the first incumbent
+    assert res.status == "optimal" and pts[-1][1] == pytest.approx(pts[-1][2])
+
+
+def test_time_limited_traces_keep_their_promises() -> None:
+    """Under a time limit the runs are not reproducible, but each trace keeps its promises."""
+    inst = generate(6, agents=SMALL, seed=0)
+    for name, opts in (("cpsat", {"workers": 1}), ("lns", {}), ("ls", {})):
+        res = methods.solve(name, inst, "csum", time_limit=0.6, seed=0, trace=True, **opts)
+        check_trace(res)
+
+
+def test_trace_is_an_option_only_of_the_traced_methods() -> None:
+    for name in RUNS:
+        assert methods.check_options(name, {"trace": True}).options["trace"] is False
+    with pytest.raises(OptionError, match="trace"):
+        methods.check_options("greedy", {"trace": True})
+
+
+@given(st.floats(0, 100), st.lists(st.tuples(st.one_of(st.none(), st.floats(0, 50)),
+                                               st.one_of(st.none(), st.floats(0, 1))), max_size=30))
+def test_trace_points_are_monotone_whatever_is_added(opt, adds) -> None:
+    """Any order of incumbents (>= the optimum) and valid bounds (<= it) gives a monotone trace
+    whose value is the best incumbent added and whose bound is the best bound added."""
+    tr = Trace(0.0)
+    for dv, fb in adds:
+        tr.add(None if dv is None else opt + dv, None if fb is None else opt * fb)
+    pts = tr.points
+    values = [p[1] for p in pts]
+    assert values == sorted(values, reverse=True)
+    known = [p[2] for p in pts if p[2] is not None]
+    assert known == sorted(known)
+    assert all(p[2] is None or p[2] <= p[1] for p in pts)
+    seen_v = [opt + dv for dv, _ in adds if dv is not None]
+    if seen_v:
+        assert values[-1] == min(seen_v)
+        seen_b = [opt * fb for dv, fb in adds if fb is not None]
+        if known:
+            assert known[-1] == max(seen_b)
