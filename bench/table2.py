@@ -18,14 +18,16 @@ per (instance, variance), shared by all methods, objectives and thresholds (pair
 comparison), seeded by the instance name and ``--seed``.
 
 Output (``--out``, default ``reports/table2``): ``results.csv`` with one row per (instance,
-method, objective, variance, threshold), appended and flushed as groups finish; a rerun with
-the same arguments skips every row already there (so ``--methods policy`` later adds the policy's
-rows to the same table); ``rules.csv`` (the rule check), ``report.md``, ``regret.png``.
+method, objective, variance, threshold), committed as groups finish; a rerun with the same
+arguments skips every row already there (so ``--methods policy`` later adds the policy's rows
+to the same table), and refuses rows made with another ``--seed`` (their ``truth_seed``);
+``best.csv`` (per seed), ``rules.csv`` (the rule check), ``report.md``, ``regret.png``. The
+three tables are :class:`~matap.bench.store.ResultStore` tables: the folder is locked while a
+run writes, a torn row of a killed run is dropped and computed again.
 """
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 import time
@@ -244,32 +246,18 @@ def _key(r: dict[str, Any]) -> tuple[str, str, str, str, str]:
             str(r["threshold"]))
 
 
-class Results:
-    """``results.csv``: rows keyed by (instance, method, objective, variance, threshold)."""
+KEY = ("instance", "method", "objective", "variance", "threshold")
+"""The key columns of ``results.csv``."""
 
-    def __init__(self, path: Path):
-        self.path = path
-        rows: list[dict[str, str]] = []
-        if path.exists():
-            with path.open(newline="") as f:
-                rows = [r for r in csv.DictReader(f)
-                        if r.get("time_s") not in (None, "") or r.get("error")]
-        self.done = {_key(r): r for r in rows}
-        tmp = path.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as f:  # rewrite: drops a torn last line
-            w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(self.done.values())
-        tmp.replace(path)
 
-    def append(self, rows: Sequence[dict[str, Any]]) -> None:
-        with self.path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
-            for r in rows:
-                w.writerow(r)
-                self.done[_key(r)] = {k: "" if v is None else str(v) for k, v in r.items()}
-            f.flush()
-            os.fsync(f.fileno())
+def _complete(r: dict[str, str]) -> bool:
+    """A stored row that counts: it has a time, or the error that ended its group."""
+    return r.get("time_s", "") != "" or bool(r.get("error"))
+
+
+def _text(r: dict[str, Any]) -> dict[str, str]:
+    """A row's cells as text (``str`` of the values, as the table has always been written)."""
+    return {k: "" if v is None else str(v) for k, v in r.items()}
 
 
 def _execute(groups: list[Group], workers: int) -> Iterator[list[dict[str, Any]]]:
@@ -345,7 +333,19 @@ def run(args: Any) -> int:
             sets[f"{s.tickets} tickets"] = {instance_key(p): p
                                            for p in s.generate(cache, args.limit_instances)}
 
-    results = Results(out / "results.csv")
+    from .store import ResultStore
+
+    with ResultStore(out, COLUMNS, KEY, valid=_complete) as results:
+        return _run_rows(args, out, sets, methods, command, results)
+
+
+def _run_rows(args: Any, out: Path, sets: dict[str, dict[str, Path]],
+              methods: dict[str, list[str]], command: str, results: Any) -> int:
+    """The rows of :func:`run` not yet in ``results`` (a locked ResultStore), then the report."""
+    results.refuse_other_settings(
+        ((k, {"truth_seed": truth_seed(k[0], args.seed)}) for k in results.rows
+         if k[0] in {n for files in sets.values() for n in files}),
+        hint="rerun with the --seed it was made with, or choose another --out")
     groups: list[Group] = []
     total = 0
     for files in sets.values():
@@ -356,7 +356,7 @@ def run(args: Any) -> int:
                         todo, h = [], None
                         for t in THRESHOLDS:
                             total += 1
-                            r = results.done.get((name, m, obj, var, threshold_label(t)))
+                            r = results.get((name, m, obj, var, threshold_label(t)))
                             if r is None:
                                 todo.append(t)
                             elif r.get("hindsight") and not r.get("error"):
@@ -375,7 +375,8 @@ def run(args: Any) -> int:
     bar = _bar(total, total - sum(len(g.thresholds) for g in groups), not args.no_progress)
     try:
         for rows in _execute(groups, workers):
-            results.append(rows)
+            for r in rows:
+                results.add(_text(r))
             bar.update(len(rows))
             bar.set_postfix_str(f"{rows[0]['method']} {rows[0]['instance']}", refresh=False)
     finally:
@@ -385,7 +386,7 @@ def run(args: Any) -> int:
     # run adds its tables beside the rules')
     names = {n for files in sets.values() for n in files}
     labels = {threshold_label(t) for t in THRESHOLDS}
-    rows = [r for k, r in results.done.items()
+    rows = [r for k, r in results.rows.items()
             if k[0] in names and k[3] in VARIANCES and k[4] in labels]
     rows = [{**r, "best_known": best.get((r["instance"], r["objective"], r["variance"]), "")}
             for r in rows]
@@ -400,20 +401,15 @@ def _best_known(path: Path, sets: dict[str, dict[str, Path]], methods: dict[str,
                 seed: int, workers: int, progress: bool) -> dict[tuple[str, str, str], float]:
     """``best.csv``: :func:`best_known_value` of every (instance, objective, variance) of the
     run, computed where missing (rows appended as they finish, so a rerun resumes)."""
-    have: dict[tuple[str, str, str], float] = {}
-    if path.exists():
-        with path.open(newline="") as f:
-            for r in csv.DictReader(f):
-                if r.get("best_known") and str(r.get("seed")) == str(seed):
-                    have[(r["instance"], r["objective"], r["variance"])] = float(r["best_known"])
-    todo = [(name, str(p), obj, var) for files in sets.values() for name, p in files.items()
-            for obj in methods for var in VARIANCES if (name, obj, var) not in have]
-    new = not path.exists()
-    with path.open("a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["instance", "objective", "variance", "seed",
-                                          "best_known"])
-        if new:
-            w.writeheader()
+    from .store import ResultStore
+
+    with ResultStore(path.parent, ["instance", "objective", "variance", "seed", "best_known"],
+                     ("instance", "objective", "variance", "seed"), name=path.name,
+                     valid=lambda r: r["best_known"] != "") as store:
+        have = {(r["instance"], r["objective"], r["variance"]): float(r["best_known"])
+                for r in store.rows.values() if r["seed"] == str(seed)}
+        todo = [(name, str(p), obj, var) for files in sets.values() for name, p in files.items()
+                for obj in methods for var in VARIANCES if (name, obj, var) not in have]
         from .runner import _bar as bar_of
         from .runner import pool_map
 
@@ -424,9 +420,8 @@ def _best_known(path: Path, sets: dict[str, dict[str, Path]], methods: dict[str,
                                      workers)))
         for (name, _, obj, var), v in it:
             have[(name, obj, var)] = v
-            w.writerow({"instance": name, "objective": obj, "variance": var, "seed": seed,
-                        "best_known": v})
-            f.flush()
+            store.add(_text({"instance": name, "objective": obj, "variance": var, "seed": seed,
+                             "best_known": v}))
             bar.update(1)
         bar.close()
     return have
@@ -448,32 +443,29 @@ def _bar(total: int, initial: int, enabled: bool):
 
 # ---------------------------------------------------------------------------- rule check
 def rule_check(sets: dict[str, dict[str, Path]], path: Path) -> list[dict[str, Any]]:
-    """FCFS, SPT and LPT on the estimates of every instance, both objectives (``rules.csv``);
-    reused from ``path`` where present."""
+    """FCFS, SPT and LPT on the estimates of every instance, both objectives (``rules.csv``,
+    a ResultStore table: rows of other instances stay); reused from ``path`` where present."""
     from matap import methods as registry
     from matap.instance import Instance
 
-    have: dict[tuple[str, str, str], dict[str, Any]] = {}
-    if path.exists():
-        with path.open(newline="") as f:
-            for r in csv.DictReader(f):
-                have[(r["instance"], r["method"], r["objective"])] = r
+    from .store import ResultStore
+
     rows = []
-    for label, files in sets.items():
-        for name, p in files.items():
-            inst = None
-            for obj in OBJECTIVES:
-                for m in ("fcfs", "spt", "lpt"):
-                    r = have.get((name, m, obj))
-                    if r is None:
-                        inst = inst or Instance.load(p)
-                        r = {"set": label, "instance": name, "method": m, "objective": obj,
-                             "value": registry.solve(m, inst, obj).value}
-                    rows.append({**r, "set": label})
-    with path.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["set", "instance", "method", "objective", "value"])
-        w.writeheader()
-        w.writerows(rows)
+    with ResultStore(path.parent, ["set", "instance", "method", "objective", "value"],
+                     ("instance", "method", "objective"), name=path.name,
+                     valid=lambda r: r["value"] != "") as store:
+        for label, files in sets.items():
+            for name, p in files.items():
+                inst = None
+                for obj in OBJECTIVES:
+                    for m in ("fcfs", "spt", "lpt"):
+                        r = store.get((name, m, obj))
+                        if r is None:
+                            inst = inst or Instance.load(p)
+                            r = store.add(_text({"set": label, "instance": name, "method": m,
+                                                 "objective": obj,
+                                                 "value": registry.solve(m, inst, obj).value}))
+                        rows.append({**r, "set": label})
     return rows
 
 

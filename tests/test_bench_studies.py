@@ -115,3 +115,85 @@ def test_exact_scaling_refuses_rows_stored_with_another_time_limit(tmp_path: Pat
 
     with pytest.raises(MatapInputError, match="time_limit=5.0 \\(now 7"):
         exact_scaling.main([*_args("exact_scaling", tmp_path), "--time-limit", "7"])
+
+
+# ---------------------------------------------------------------------------- table2
+@pytest.fixture(scope="module")
+def t2_instances(tmp_path_factory) -> Path:
+    from matap import datacenter as dc
+
+    d = tmp_path_factory.mktemp("t2inst")
+    dc.generate(2, agents={"DR": 1, "HW": 1, "WR": 1, "WS": 1}, seed=1, name="dc-2t").save(
+        d / "dc-2t.json")
+    return d
+
+
+def _table2(instances: Path, out: Path, *extra: str) -> int:
+    from matap.cli import main
+
+    return main(["bench", "table2", "--instances", str(instances), "--methods", "fcfs",
+                 "--objective", "cmax", "--workers", "1", "--no-progress", "--out", str(out),
+                 *extra])
+
+
+def test_table2_a_torn_last_row_is_computed_again_in_each_of_its_tables(t2_instances: Path,
+                                                                        tmp_path: Path):
+    out = tmp_path / "t2"
+    assert _table2(t2_instances, out) == 0
+    keys = {"results.csv": ("instance", "method", "objective", "variance", "threshold"),
+            "best.csv": ("instance", "objective", "variance", "seed"),
+            "rules.csv": ("instance", "method", "objective")}
+    first = {name: _rows(out / name) for name in keys}
+    assert [len(first[n]) for n in keys] == [10, 2, 6]
+    for name, rows in first.items():
+        assert {r["end"] for r in rows} == {"ok"}
+        lines = (out / name).read_text().splitlines(keepends=True)
+        col = "realized" if name == "results.csv" else ("best_known" if name == "best.csv"
+                                                        else "value")
+        cells = lines[1].rstrip("\n").split(",")
+        cells[list(rows[0]).index(col)] = "123456.5"  # kept only if this row is not recomputed
+        lines[1] = ",".join(cells) + "\n"
+        lines[-1] = lines[-1][: len(lines[-1]) // 2]
+        (out / name).write_text("".join(lines))
+    assert _table2(t2_instances, out) == 0
+    for name, key in keys.items():
+        again = {tuple(r[c] for c in key): r for r in _rows(out / name)}
+        assert len(again) == len(first[name]) and {r["end"] for r in again.values()} == {"ok"}
+        col = "realized" if name == "results.csv" else ("best_known" if name == "best.csv"
+                                                        else "value")
+        assert again[tuple(first[name][0][c] for c in key)][col] == "123456.5"
+        torn = first[name][-1]
+        assert again[tuple(torn[c] for c in key)][col] == torn[col]  # recomputed, same value
+    assert (out / "report.md").read_text().splitlines()[2] == "Produced by:"
+
+
+def test_table2_refuses_rows_of_another_seed(t2_instances: Path, tmp_path: Path,
+                                            capsys: pytest.CaptureFixture):
+    out = tmp_path / "t2"
+    assert _table2(t2_instances, out) == 0
+    capsys.readouterr()
+    assert _table2(t2_instances, out, "--seed", "1") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "truth_seed=" in err[0] and "--seed" in err[0], err
+
+
+def test_table2_refuses_a_results_file_held_by_another_run(t2_instances: Path, tmp_path: Path):
+    out = tmp_path / "t2"
+    code = ("import sys, time; from pathlib import Path; from matap.bench.store import ResultStore;"
+            "st = ResultStore(Path(sys.argv[1]), ['k'], ['k']);"
+            "print('locked', flush=True); time.sleep(600)")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        r = subprocess.run([sys.executable, "-m", "matap", "bench", "table2", "--instances",
+                            str(t2_instances), "--methods", "fcfs", "--objective", "cmax",
+                            "--no-progress", "--out", str(out)],
+                           capture_output=True, text=True, timeout=TIMEOUT)
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+        assert str(holder.pid) in lines[0]
+        assert not (out / "report.md").exists()
+    finally:
+        holder.kill()
+        holder.wait()
