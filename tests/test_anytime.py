@@ -118,3 +118,83 @@ def test_trace_points_are_monotone_whatever_is_added(opt, adds) -> None:
         seen_b = [opt * fb for dv, fb in adds if fb is not None]
         if known:
             assert known[-1] == max(seen_b)
+
+
+# ---------------------------------------------------------------------- the study
+def test_step_at_reads_the_last_point_at_or_before_each_time() -> None:
+    from matap.bench.studies.anytime import step_at
+
+    pts = [[0.5, 10.0, None], [1.0, 8.0, 2.0], [3.0, 7.0, 4.0]]
+    times = [0.1, 0.5, 0.9, 1.0, 2.9, 3.0, 99.0]
+    assert step_at(pts, times, 1) == [None, 10.0, 10.0, 8.0, 8.0, 7.0, 7.0]
+    assert step_at(pts, times, 2) == [None, None, None, 2.0, 2.0, 4.0, 4.0]
+
+
+def _tiny_set(tmp_path):
+    """A matap-lib-like set of one 4-ticket instance whose bks.csv holds the enum optimum."""
+    import gzip
+    import json
+
+    from matap.datacenter import generate_dict
+    from matap.formulations import enum
+    from matap.instance import Instance
+
+    d = tmp_path / "set"
+    (d / "instances").mkdir(parents=True)
+    doc = generate_dict(4, agents=SMALL, seed=1)
+    path = d / "instances" / "tiny.json.gz"
+    path.write_bytes(gzip.compress(json.dumps(doc).encode()))
+    opt = enum.solve(Instance.load(path), "cmax")
+    assert opt.status == "optimal"
+    (d / "bks.csv").write_text("instance,objective,value,bound,status,method,time_s,date\n"
+                               f"tiny,cmax,{opt.value!r},{opt.value!r},proven,enum,0,2026-12-16\n")
+    return d, opt.value
+
+
+def test_study_writes_rows_resumes_without_recomputing_and_reports(tmp_path, monkeypatch,
+                                                                   capsys) -> None:
+    import csv
+    import json
+
+    from matap.bench.studies import anytime, run
+
+    d, opt = _tiny_set(tmp_path)
+    out = tmp_path / "out"
+    argv = ["--instances", str(d), "--time-limit", "0.5", "--objectives", "cmax", "--out", str(out)]
+    assert anytime.main(argv) == 0
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert sorted(r["method"] for r in rows) == ["cpsat", "lns", "ls"]
+    for r in rows:
+        assert r["end"] == "ok" and r["traced"] == "1"
+        pts = json.loads(r["trace"])
+        assert pts[-1][1] == pytest.approx(float(r["value"]))
+        assert float(r["value"]) >= opt - 1e-9  # no method beats the enumerated optimum
+        assert float(r["bks"]) == pytest.approx(opt)
+        assert float(r["comb_bound"]) <= opt + 1e-9
+    cp = next(r for r in rows if r["method"] == "cpsat")
+    assert cp["status"] == "optimal" and float(cp["value"]) == pytest.approx(opt)
+    report = (out / "report.md").read_text()
+    assert "--time-limit 0.5" in report and "Machine:" in report
+    assert "| cpsat | 1 |" in report and "1.0000" in report  # cpsat value / best known at the end
+    png = out / "anytime-cmax.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    before = (out / "results.csv").read_text()
+
+    def boom(*a, **k):
+        raise AssertionError("a stored run was computed again")
+
+    monkeypatch.setattr(anytime, "run_one", boom)
+    png.unlink()
+    assert anytime.main(argv) == 0  # every row stored: nothing runs, the report is rewritten
+    assert (out / "results.csv").read_text() == before
+    assert png.exists()
+    # other settings than the stored rows', or a bad flag: one line, exit 2
+    assert run(lambda: anytime.main([*argv[:2], "--time-limit", "0.4", *argv[4:]]), "anytime") == 2
+    capsys.readouterr()
+    assert run(lambda: anytime.main([*argv, "--methods", "nosuch"]), "anytime") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("anytime: --methods") and "nosuch" in err[0]
+    assert run(lambda: anytime.main(["--instances", str(tmp_path / "none"), "--out",
+                                     str(tmp_path / "o2")]), "anytime") == 2
+    assert not (tmp_path / "o2").exists()

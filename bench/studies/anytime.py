@@ -195,16 +195,17 @@ def chart(rows: Sequence[dict[str, str]], ref: dict, objective: str, methods: Se
     times = list(np.geomspace(lo, limit * 1.05, 240))
     with plt.rc_context(FONT):
         fig, ax = plt.subplots(figsize=(7.5, 4.4))
-        for m in methods:
+        for k, m in enumerate(methods):
             rs = [r for r in sel if r["method"] == m]
             if not rs:
                 continue
             style = method_style(m)
             if all(r["traced"] == "1" for r in rs):
                 v = mean_curve(rs, ref, times, 1)
-                ax.plot(times, v, **{**style, "markevery": 40, "drawstyle": "steps-post"})
+                ax.plot(times, v, **{**style, "markevery": (7 * k % 40, 40),
+                                     "drawstyle": "steps-post"})
                 b = mean_curve(rs, ref, times, 2)
-                if any(not math.isnan(x) for x in b):
+                if any(not math.isnan(x) for x in b) and not all(_fixed_bound(r) for r in rs):
                     ax.plot(times, b, color=style["color"], linestyle="--", linewidth=1.2,
                             drawstyle="steps-post", label=f"{m} bound")
             else:  # final point only
@@ -235,6 +236,14 @@ def chart(rows: Sequence[dict[str, str]], ref: dict, objective: str, methods: Se
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=130)
         plt.close(fig)
+
+
+def _fixed_bound(row: dict[str, str]) -> bool:
+    """Every bound of the row's trace is its combinatorial bound (``lns``): the reference line
+    already shows it."""
+    cb = float(row["comb_bound"])
+    return all(b is None or abs(b - cb) <= 1e-9 * max(1.0, abs(cb))
+               for _, _, b in json.loads(row["trace"]))
 
 
 def write_report(rows: Sequence[dict[str, str]], out: Path, *, command: str, note: str,
