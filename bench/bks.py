@@ -15,8 +15,10 @@ Layout (``benchmarks/matap-lib/<version>/`` at the repository root; ``README.md`
 the bound does not exceed it): a row that fails is named and the command stops with exit 2,
 changing nothing. It then runs the methods and accepts a new value only when the evaluator
 confirms it is lower, and a new bound only from a method that reports a proven bound, and writes
-``reports/bks/`` (``results.csv``: every run; ``report.md``: per set and method the mean gap to
-the best known, and the mean gap of the best known to the best bound).
+``reports/bks/`` (``results.csv``: the latest run of each method per instance and objective, a
+:class:`~matap.bench.store.ResultStore` table committed run by run, the folder locked while a
+command writes; ``report.md``: per set and method the mean gap to the best known, and the mean
+gap of the best known to the best bound).
 
 ``python -m matap.bench.bks build`` generates a library version from :func:`library_sets`.
 """
@@ -33,10 +35,14 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from matap.errors import MatapInputError
 from matap.instance import Instance
 from matap.plan import Plan, evaluate
+
+if TYPE_CHECKING:
+    from .store import ResultStore
 
 ROOT = Path(__file__).resolve().parents[1]
 LIB = ROOT / "benchmarks" / "matap-lib"
@@ -278,9 +284,11 @@ def improve_instance(set_dir: Path, name: str, objective: str, methods: Sequence
 
 def improve_set(set_dir: Path, methods: Sequence[str], objectives: Sequence[str],
                 time_limit: float | None, seed: int = 0, limit: int | None = None,
-                progress: bool = True, runs: list[Run] | None = None) -> list[Run]:
+                progress: bool = True, runs: list[Run] | None = None,
+                store: ResultStore | None = None) -> list[Run]:
     """Verify the set, then try to improve every (instance, objective); ``bks.csv`` is
-    rewritten after each instance (an interrupted run keeps what it confirmed)."""
+    rewritten after each instance (an interrupted run keeps what it confirmed), and the
+    instance's runs are committed to ``store`` (``results.csv``) when one is given."""
     rows = {(r.instance, r.objective): r for r in verify_set(set_dir)}
     names = instance_names(set_dir)[:limit] if limit else instance_names(set_dir)
     runs = [] if runs is None else runs
@@ -292,8 +300,11 @@ def improve_set(set_dir: Path, methods: Sequence[str], objectives: Sequence[str]
         bar = tqdm(total=len(jobs), desc=f"bks {set_dir.name}", unit="row", dynamic_ncols=True,
                    file=sys.stderr)
     for n, o in jobs:
+        done = len(runs)
         improve_instance(set_dir, n, o, methods, time_limit, seed, rows, runs)
         write_bks(set_dir / "bks.csv", rows.values())
+        for r in runs[done:] if store is not None else ():
+            store.add(run_row(r))
         if bar is not None:
             bar.update(1)
     if bar is not None:
@@ -319,34 +330,40 @@ def _gap(v: float, ref: float) -> float:
 RUN_COLUMNS = ["set", "instance", "method", "objective", "value", "bound", "status", "time_s"]
 
 
-def merge_runs(path: Path, runs: Sequence[Run]) -> list[Run]:
-    """The runs stored in ``path`` (an earlier command's) with those of ``runs`` replacing the
-    same (set, instance, method, objective)."""
-    new = {(r.set, r.instance, r.method, r.objective): r for r in runs}
-    old: list[Run] = []
-    if path.exists():
-        with open(path, newline="") as f:
-            for r in csv.DictReader(f):
-                key = (r["set"], r["instance"], r["method"], r["objective"])
-                if key in new:
-                    continue
-                old.append(Run(r["set"], r["instance"], r["method"], r["objective"],
-                               float(r["value"]) if r["value"] else None,
-                               float(r["bound"]) if r["bound"] else None, r["status"],
-                               float(r["time_s"])))
-    return sorted(old + list(new.values()), key=lambda r: (r.set, r.instance, r.objective, r.method))
+RUN_KEY = ("set", "instance", "method", "objective")
+
+
+def run_row(r: Run) -> dict[str, str]:
+    """A run as a row of ``results.csv``."""
+    return {"set": r.set, "instance": r.instance, "method": r.method, "objective": r.objective,
+            "value": _num(r.value), "bound": _num(r.bound), "status": r.status,
+            "time_s": f"{r.time_s:.3f}"}
+
+
+def stored_runs(store: ResultStore) -> list[Run]:
+    """The runs of ``results.csv`` (the latest per set, instance, method and objective),
+    sorted by set, instance, objective and method."""
+    runs = [Run(r["set"], r["instance"], r["method"], r["objective"],
+                float(r["value"]) if r["value"] else None,
+                float(r["bound"]) if r["bound"] else None, r["status"], float(r["time_s"]))
+            for r in store.rows.values()]
+    return sorted(runs, key=lambda r: (r.set, r.instance, r.objective, r.method))
+
+
+def open_runs(out: Path) -> ResultStore:
+    """``out/results.csv`` as a locked ResultStore (``out`` is held until it is closed)."""
+    from .store import ResultStore
+
+    return ResultStore(out, RUN_COLUMNS, RUN_KEY,
+                       valid=lambda r: r["time_s"] != "" and r["status"] != "")
 
 
 def write_report(out: Path, dirs: Sequence[Path], runs: Sequence[Run], command: str) -> Path:
-    """``results.csv`` (this command's runs) and ``report.md`` (gaps per set and method)."""
+    """``report.md`` (gaps per set and method) of ``runs`` (:func:`stored_runs`: every run in
+    ``results.csv``), under the commands that made them (``commands.txt``) and the machine."""
+    from .header import machine_line
+
     out.mkdir(parents=True, exist_ok=True)
-    runs = merge_runs(out / "results.csv", runs)
-    with open(out / "results.csv", "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(RUN_COLUMNS)
-        for r in runs:
-            w.writerow([r.set, r.instance, r.method, r.objective, _num(r.value), _num(r.bound),
-                        r.status, f"{r.time_s:.3f}"])
     log = out / "commands.txt"  # every command whose runs the tables show, in order
     cmds = log.read_text().splitlines() if log.exists() else []
     if command not in cmds:
@@ -355,7 +372,7 @@ def write_report(out: Path, dirs: Sequence[Path], runs: Sequence[Run], command: 
     lines = ["# matap-lib: best known values and bounds", "",
              "Produced by (in this order, each on the sets it names; `results.csv` keeps the "
              "latest run of each method per instance and objective):", "",
-             *[f"- `{c}`" for c in cmds], "",
+             *[f"- `{c}`" for c in cmds], "", machine_line(), "",
              "Gap to best known = 100 (value - best known) / best known, mean over the set's "
              "instances where the method returned a plan; best known vs bound = 100 (best "
              "known - best bound) / best known. Times are wall-clock on a shared 2-core machine "
@@ -418,20 +435,22 @@ def run(args) -> int:
             raise MatapInputError(f"--objective: must be cmax or csum, got {o!r}")
     for d in dirs:  # refuse before running anything
         verify_set(d)
-    runs: list[Run] = []
-    for d in dirs:
-        improve_set(d, methods, objectives, args.time_limit, seed=args.seed,
-                    limit=args.limit_instances, progress=not args.no_progress, runs=runs)
     out = Path(args.out) if args.out else ROOT / "reports" / "bks"
     cmd = "matap bench bks" + "".join(
         f" {k} {v if v != '' else chr(34) * 2}" for k, v in (
             ("--instances", args.instances), ("--methods", args.methods),
-                                  ("--objective", args.objective), ("--time-limit", args.time_limit),
-                                  ("--limit-instances", args.limit_instances)) if v is not None)
+            ("--objective", args.objective), ("--time-limit", args.time_limit),
+            ("--limit-instances", args.limit_instances)) if v is not None)
     # the report covers the whole library version the sets belong to (a run on one set keeps
     # the others' rows in the tables)
     shown = set_dirs(path.parent) if (path / "instances").is_dir() else dirs
-    p = write_report(out, shown, runs, cmd)
+    runs: list[Run] = []
+    with open_runs(out) as store:
+        for d in dirs:
+            improve_set(d, methods, objectives, args.time_limit, seed=args.seed,
+                        limit=args.limit_instances, progress=not args.no_progress, runs=runs,
+                        store=store)
+        p = write_report(out, shown, stored_runs(store), cmd)
     print(f"bks: {len(runs)} runs over {len(dirs)} sets; report {p}")
     return 0
 

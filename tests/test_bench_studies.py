@@ -197,3 +197,47 @@ def test_table2_refuses_a_results_file_held_by_another_run(t2_instances: Path, t
     finally:
         holder.kill()
         holder.wait()
+
+
+# ---------------------------------------------------------------------------- bks
+def test_bks_runs_are_committed_rows_and_a_torn_one_is_dropped(
+        tmp_path: Path, capsys: pytest.CaptureFixture):
+    from matap.bench import bks
+    from matap.cli import main
+
+    bks.build(tmp_path / "lib", [bks.SetSpec("tiny", bks._ag(2, 2, 1, 1), ((2, 0), (3, 1)))])
+    lib, out = tmp_path / "lib" / "tiny", tmp_path / "rep"
+
+    def bench(methods: str) -> int:
+        return main(["bench", "bks", "--instances", str(lib), "--methods", methods,
+                     "--objective", "cmax", "--no-progress", "--out", str(out)])
+
+    assert bench("fcfs") == 0
+    first = _rows(out / "results.csv")
+    assert len(first) == 2 and {r["end"] for r in first} == {"ok"}
+    assert {r["method"] for r in first} == {"fcfs"}
+    lines = (out / "results.csv").read_text().splitlines(keepends=True)
+    lines.append(f"tiny,{first[0]['instance']},spt,cmax,1")  # torn: a killed run's last write
+    (out / "results.csv").write_text("".join(lines))
+    assert bench("fcfs") == 0
+    rows = _rows(out / "results.csv")
+    assert [(r["instance"], r["method"]) for r in rows] == \
+        [(r["instance"], r["method"]) for r in first]  # the torn spt row is gone
+    assert {r["end"] for r in rows} == {"ok"} and all(r["value"] != "1" for r in rows)
+    # a second command into the same report folder is refused, naming the holder
+    from matap.bench.store import lock_folder, unlock_folder
+
+    code = ("import sys, time; from pathlib import Path; from matap.bench.store import lock_folder;"
+            "lock_folder(Path(sys.argv[1])); print('locked', flush=True); time.sleep(600)")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        capsys.readouterr()
+        assert bench("fcfs") == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(holder.pid) in err[0], err
+    finally:
+        holder.kill()
+        holder.wait()
+    unlock_folder(lock_folder(out))  # free again once the holder is gone
