@@ -5,6 +5,7 @@ second run into the same result file is refused with one line naming the pid tha
 from __future__ import annotations
 
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -241,3 +242,21 @@ def test_bks_runs_are_committed_rows_and_a_torn_one_is_dropped(
         holder.kill()
         holder.wait()
     unlock_folder(lock_folder(out))  # free again once the holder is gone
+
+
+# ---------------------------------------------------------------------------- eval_policy
+def test_eval_policy_report_is_rewritten_from_its_stored_results(tmp_path: Path):
+    """``--report-from``: the shipped report's tables come back from its JSON, under the one
+    report header (title, Produced by, the run's note, the machine)."""
+    from matap.bench.studies import eval_policy
+
+    root = Path(eval_policy.__file__).resolve().parents[2] / "reports"
+    if not (root / "policy.json").exists():
+        pytest.skip("reports/policy.json not present")
+    out = tmp_path / "policy.md"
+    assert eval_policy.main(["--report-from", str(root / "policy.json"), "--out", str(out)]) == 0
+    new, old = out.read_text().splitlines(), (root / "policy.md").read_text().splitlines()
+    assert new[2] == "Produced by:" and new[10].startswith("Machine:")
+    body = new.index("## Training distribution: 40 tickets, 8/8/3/2 agents, "
+                     f"{json.loads((root / 'policy.json').read_text())['n']} instances")
+    assert new[body:] == old[old.index(new[body]):]

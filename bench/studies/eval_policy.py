@@ -23,7 +23,9 @@ self-improvement 2,000,000+, validation 900,000+):
 the main set (paired: mean change against FCFS of each, the mean paired difference and its
 standard error); the shipping rule of ``learned/checkpoints/MODEL_CARD.md``.
 
-Usage: ``python bench/studies/eval_policy.py [--n 64] [--n-ls 16] [--n-gen 16] [--checkpoint-dir D]``.
+Usage: ``python -m matap.bench.studies.eval_policy [--n 64] [--n-ls 16] [--n-gen 16]
+[--checkpoint-dir D]``; ``--report-from reports/policy.json`` rewrites the report from stored
+results without measuring anything.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from matap.bench.header import command_line, cores, cpu_model
+from matap.bench.header import cores, cpu_model, report_header, study_command
 
 ROOT = Path(__file__).resolve().parents[2]
 REPORT = ROOT / "reports" / "policy.md"
@@ -166,7 +168,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="only compare DIR/<objective>.pt with the shipped checkpoints")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
     ap.add_argument("--out", default=str(REPORT))
+    ap.add_argument("--report-from", default=None, metavar="JSON",
+                    help="only rewrite the report from the results of an earlier run")
     args = ap.parse_args(argv)
+    if args.report_from:
+        res = json.loads(Path(args.report_from).read_text())
+        write_report(res, Path(args.out), [o for o in args.objectives.split(",")
+                                           if o in res["main"]])
+        return 0
     import torch
 
     torch.set_num_threads(args.threads)
@@ -181,8 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     results: dict = {"main": {}, "ls": {}, "gen": {}, "threads": args.threads, "n": args.n,
                      "n_gen": args.n_gen, "n_ls": args.n_ls, "ls_time": args.ls_time,
                      "sample_k": args.sample_k, "load_start": os.getloadavg()[0],
-                     "command": command_line(None if argv is None else
-                                             ["python", "bench/studies/eval_policy.py", *argv]),
+                     "command": study_command("matap.bench.studies.eval_policy", argv),
                      "machine": f"{cores()} cores ({cpu_model()})"}
     main_set = _instances(args.n, 40, DEFAULT)
     for obj in objectives:
@@ -230,14 +238,15 @@ def _met(ok: bool) -> str:
 
 
 def write_report(res: dict, path: Path, objectives: list[str]) -> None:
-    L = ["# Learned policy vs every constructive baseline", "",
-         f"Produced by `{res.get('command', 'python bench/studies/eval_policy.py')}` (protocol: its "
-         "docstring). Mean change of the objective against FCFS (gap-insertion reading) over "
+    command = res.get("command", "python -m matap.bench.studies.eval_policy")
+    L = report_header("Learned policy vs every constructive baseline", command, note=(
+         "Protocol: the docstring of `matap.bench.studies.eval_policy`. Mean change of the "
+         "objective against FCFS (gap-insertion reading) over "
          "fresh instances of the default generator profile (seeds 5,000,000+, never used in "
          "training); negative is better. Times: total wall time of each method on the set, "
          f"{res['threads']} torch thread(s), {res['machine']}, shared with other jobs (1-minute "
          f"load average {res['load_start']:.1f} at the start, {res['load_end']:.1f} at the end), "
-         "so times are pessimistic.", ""]
+         "so times are pessimistic."))
     L += [f"## Training distribution: 40 tickets, 8/8/3/2 agents, {res['n']} instances", "",
           "| objective | method | change vs FCFS | total time (s) |", "| --- | --- | ---: | ---: |"]
     for obj in objectives:
