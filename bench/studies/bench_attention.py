@@ -136,12 +136,13 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(lines)
     print(text)
     if not args.no_write:
-        from matap.bench.header import report_header
+        from matap.bench.header import report_header, study_command
 
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text("\n".join(report_header("Attention variants: speed and memory", argv=argv))
-                       + "\n" + text + "\n")
+        head = report_header("Attention variants: speed and memory",
+                             study_command("matap.bench.studies.bench_attention", argv))
+        out.write_text("\n".join(head) + "\n" + text + "\n")
     return 0
 
 

@@ -97,7 +97,7 @@ def knobs() -> list[tuple[str, str, dict, dict | None]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from matap.bench.header import command_line, report_header
+    from matap.bench.header import report_header, study_command
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=128)
@@ -125,8 +125,7 @@ def main(argv: list[str] | None = None) -> int:
             ok = all(abs(r[k] - PAPER[k]) <= TOLERANCE for k in PAPER)
             checks.append((name, seed0, r, ok))
     lines = report_header("Generator calibration against the paper's Table 1",
-                          command_line(argv if argv is None else
-                                       ["python", "-m", "matap.bench.studies.calibrate_generator", *argv]))
+                          study_command("matap.bench.studies.calibrate_generator", argv))
     lines += [
         "Rules in the insertion reading (the registry's `fcfs`, `spt`, `lpt`); mean change "
         "against FCFS per instance, then averaged; 40 tickets. The paper: LPT -4.98% (C_max), "

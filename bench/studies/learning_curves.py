@@ -10,7 +10,7 @@ is the ``best+ls`` teacher (best of every constructive method, polished by ``ls`
 ``validation change - best known change`` (points; 0 = as good as the best known plans). A
 fine-tuning run (``--init``) starts with its initial checkpoint's value at step 0.
 
-Usage: ``python bench/studies/learning_curves.py out/train/csum_v2 out/train/cmax_v2 [--polish 0.3]``.
+Usage: ``python -m matap.bench.studies.learning_curves out/train/csum_v2 out/train/cmax_v2 [--polish 0.3]``.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def init_change(cfg: dict) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from matap.bench.header import command_line
+    from matap.bench.header import study_command
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+")
@@ -70,8 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    res = {"command": command_line(None if argv is None else
-                                   ["python", "bench/studies/learning_curves.py", *argv]), "runs": {}}
+    res = {"command": study_command("matap.bench.studies.learning_curves", argv), "runs": {}}
     for run in args.runs:
         d = Path(run)
         cfg = json.loads((d / "config.json").read_text())

@@ -31,7 +31,7 @@ from matap.plan import evaluate
 def main(argv: list[str] | None = None) -> int:
     from tqdm import tqdm
 
-    from matap.bench.header import command_line, report_header
+    from matap.bench.header import report_header, study_command
     from matap.heuristics.greedy import solve as greedy
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -73,8 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     outdir = Path(args.out)
     outdir.mkdir(parents=True, exist_ok=True)
     lines = report_header("The readings of the paper's rules",
-                          command_line(None if argv is None else
-                                       ["python", "-m", "matap.bench.studies.rule_readings", *argv]))
+                          study_command("matap.bench.studies.rule_readings", argv))
     lines += [f"{args.count} data-center instances, {args.tickets} tickets, 8/8/3/2 agents, "
               f"seeds {args.seed}..{args.seed + args.count - 1}, profile `{args.profile}`. "
               "Change: per instance, then averaged. Registry names: `fcfs`/`spt`/`lpt` = insert + "

@@ -67,7 +67,7 @@ def _cell(xs: list[float] | None, n_full: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from matap.bench.header import command_line, report_header
+    from matap.bench.header import report_header, study_command
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--results", default="reports/table1/results.csv")
@@ -78,8 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     ch = changes(rows)
     n_inst = {k: len({r["instance"] for r in rows if _set_of(r["instance"]) == k}) for k in ch}
     lines = report_header("Table 1 beside the paper",
-                          command_line(None if argv is None else
-                                       ["python", "-m", "matap.bench.studies.table1_summary", *argv]))
+                          study_command("matap.bench.studies.table1_summary", argv))
     lines += [f"From `{args.results}`. Mean change against `fcfs` (the paper's reading: idle-gap "
               "insertion) per instance, then averaged; (n=K) where a cell has fewer instances "
               "than its set. Paper: Table 1 (its policy column is the best of its sampled "
