@@ -8,7 +8,7 @@ work from its own rows. What it promises (docs/reliability.md):
   process gets :class:`~matap.errors.MatapInputError` naming the pid that holds it. The kernel
   releases the lock when its holder dies, so a lock file left by a dead process is simply taken
   over. A table with another name than ``results.csv`` (a study's ``reports/NAME.csv``, beside
-  other studies' tables in one folder) is locked on its own, by ``FOLDER/.NAME.lock``.
+  other studies' tables in one folder) is locked on its own, by ``FOLDER/.NAME.csv.lock``.
 - **A row counts only when it is complete.** Every row ends with the commit column ``end`` =
   ``ok`` and is appended with one ``write`` and an ``fsync``; when the table is opened, a row
   without its marker (a torn last line of a killed run), with missing or extra fields, or that
@@ -126,7 +126,7 @@ class ResultStore:
         Columns that identify a row; a later row with the same key replaces an earlier one.
     name
         The table's file in ``folder``; ``results.csv`` locks the whole folder (the bench's
-        output folder), any other name only itself (``.NAME.lock``).
+        output folder), any other name ``NAME`` only itself (``.NAME.lock``, e.g. ``.external.csv.lock``).
     valid
         Extra check of a stored row (e.g. numbers that parse); rejected rows are dropped.
     drop
