@@ -4,11 +4,13 @@ second run into the same result file is refused with one line naming the pid tha
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -48,6 +50,32 @@ def _needs(name: str) -> None:
         pytest.skip("external benchmark files not present")
 
 
+@contextlib.contextmanager
+def _held(folder: Path, table: str = "results.csv") -> Iterator[int]:
+    """Another process holds ``folder/table`` through a ResultStore while the block runs;
+    yields its pid."""
+    code = ("import sys, time; from pathlib import Path; from matap.bench.store import ResultStore;"
+            "st = ResultStore(Path(sys.argv[1]), ['k'], ['k'], name=sys.argv[2]);"
+            "print('locked', flush=True); time.sleep(600)")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(folder), table],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        yield holder.pid
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def _one_line_error(*argv: str) -> str:
+    """``python ARGV`` exits 2 with exactly one line on stderr and no traceback; the line."""
+    r = subprocess.run([sys.executable, *argv], capture_output=True, text=True, timeout=TIMEOUT,
+                       env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    return lines[0]
+
+
 @pytest.mark.parametrize("name", sorted(STUDIES))
 def test_a_torn_last_row_is_computed_again_and_complete_rows_are_kept(name: str, tmp_path: Path):
     _needs(name)
@@ -77,28 +105,15 @@ def test_a_torn_last_row_is_computed_again_and_complete_rows_are_kept(name: str,
 def test_a_second_run_on_the_same_result_file_is_refused_with_the_holder_pid(name: str,
                                                                              tmp_path: Path):
     module = STUDIES[name][0].__name__
-    code = ("import sys, time; from pathlib import Path; from matap.bench.store import ResultStore;"
-            "st = ResultStore(Path(sys.argv[1]), ['k'], ['k'], name='r.csv');"
-            "print('locked', flush=True); time.sleep(600)")
-    holder = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE,
-                              text=True)
-    try:
-        assert holder.stdout.readline().strip() == "locked"
-        r = subprocess.run([sys.executable, "-m", module, *_args(name, tmp_path)],
-                           capture_output=True, text=True, timeout=TIMEOUT,
-                           env=dict(os.environ, PYTHONUNBUFFERED="1"))
-        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-        assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
-        assert str(holder.pid) in lines[0] and "r.csv" in lines[0]
+    with _held(tmp_path, "r.csv") as pid:
+        line = _one_line_error("-m", module, *_args(name, tmp_path))
+        assert str(pid) in line and "r.csv" in line
         assert not (tmp_path / "r.md").exists()  # nothing ran
         # another table in the same folder is not held
         from matap.bench.store import ResultStore
 
         with ResultStore(tmp_path, ["k"], ["k"], name="other.csv") as st:
             st.add({"k": "a"})
-    finally:
-        holder.kill()
-        holder.wait()
 
 
 def test_external_refuses_rows_stored_with_another_time_limit(tmp_path: Path):
@@ -180,24 +195,12 @@ def test_table2_refuses_rows_of_another_seed(t2_instances: Path, tmp_path: Path,
 
 def test_table2_refuses_a_results_file_held_by_another_run(t2_instances: Path, tmp_path: Path):
     out = tmp_path / "t2"
-    code = ("import sys, time; from pathlib import Path; from matap.bench.store import ResultStore;"
-            "st = ResultStore(Path(sys.argv[1]), ['k'], ['k']);"
-            "print('locked', flush=True); time.sleep(600)")
-    holder = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE,
-                              text=True)
-    try:
-        assert holder.stdout.readline().strip() == "locked"
-        r = subprocess.run([sys.executable, "-m", "matap", "bench", "table2", "--instances",
-                            str(t2_instances), "--methods", "fcfs", "--objective", "cmax",
-                            "--no-progress", "--out", str(out)],
-                           capture_output=True, text=True, timeout=TIMEOUT)
-        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-        assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
-        assert str(holder.pid) in lines[0]
+    with _held(out) as pid:
+        line = _one_line_error("-m", "matap", "bench", "table2", "--instances", str(t2_instances),
+                               "--methods", "fcfs", "--objective", "cmax", "--no-progress",
+                               "--out", str(out))
+        assert str(pid) in line
         assert not (out / "report.md").exists()
-    finally:
-        holder.kill()
-        holder.wait()
 
 
 # ---------------------------------------------------------------------------- bks
@@ -226,22 +229,12 @@ def test_bks_runs_are_committed_rows_and_a_torn_one_is_dropped(
         [(r["instance"], r["method"]) for r in first]  # the torn spt row is gone
     assert {r["end"] for r in rows} == {"ok"} and all(r["value"] != "1" for r in rows)
     # a second command into the same report folder is refused, naming the holder
-    from matap.bench.store import lock_folder, unlock_folder
-
-    code = ("import sys, time; from pathlib import Path; from matap.bench.store import lock_folder;"
-            "lock_folder(Path(sys.argv[1])); print('locked', flush=True); time.sleep(600)")
-    holder = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE,
-                              text=True)
-    try:
-        assert holder.stdout.readline().strip() == "locked"
+    with _held(out) as pid:
         capsys.readouterr()
         assert bench("fcfs") == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and str(holder.pid) in err[0], err
-    finally:
-        holder.kill()
-        holder.wait()
-    unlock_folder(lock_folder(out))  # free again once the holder is gone
+        assert len(err) == 1 and str(pid) in err[0], err
+    assert bench("fcfs") == 0  # free again once the holder is gone
 
 
 # ---------------------------------------------------------------------------- eval_policy
