@@ -89,6 +89,9 @@ METHODS: dict[str, str] = {
     "mip": "matap.formulations.mip:solve_cbc",
     "mip-highs": "matap.formulations.mip:solve_highs",
     "lns": "matap.formulations.lns:solve",  # CP-SAT repairs windows of an incumbent (anytime)
+    # single-agent sequencing only (every task one skill, one agent per skill: TSPLIB imports)
+    "seq-exact": "matap.formulations.trp:solve",  # bounded DP with a Lagrangian walk bound
+    "seq-ls": "matap.heuristics.sequence:solve",  # GILS-RVND local search on blocks
     # learned policy (learned/): imports torch
     "policy": "matap.learned.inference:solve_greedy",
     "policy-sample": "matap.learned.inference:solve_sample",
