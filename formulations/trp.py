@@ -158,7 +158,7 @@ def bounded_dp(c: np.ndarray, w: np.ndarray, ub: float, lam: np.ndarray, *,
     """Held-Karp over (set, last) with the walk bound as completion bound, looking for a path
     cheaper than ``ub``. Returns (``"done"``, the best path (nodes 1..n) or None when none is
     cheaper than ``ub``, states kept) or (``"stopped"``, None, states) at the deadline or when
-    a layer holds more than ``max_states`` states."""
+    a layer holds more than ``max_states`` states (or its expansion 4 ``max_states``)."""
     n = c.shape[0] - 1
     h1 = walk_tables(c, w, lam)[0]
     lamc = lam.copy()
@@ -177,7 +177,7 @@ def bounded_dp(c: np.ndarray, w: np.ndarray, ub: float, lam: np.ndarray, *,
         if time.perf_counter() > deadline:
             return "stopped", None, kept
         step = max(1, _CHUNK // (n + 1))
-        parts = []
+        parts, found = [], 0
         for a in range(0, len(masks), step):
             sl = slice(a, a + step)
             cc = cost[sl, None] + w[k] * c[last[sl]]
@@ -187,6 +187,9 @@ def bounded_dp(c: np.ndarray, w: np.ndarray, ub: float, lam: np.ndarray, *,
             lb = cc + h1[k][None, :] + (ltot - nl)
             si, lj = np.nonzero(free & (lb < ub - tol))
             parts.append((si + a, lj, cc[si, lj], nl[si, lj]))
+            found += len(si)
+            if found > 4 * max_states or time.perf_counter() > deadline:
+                return "stopped", None, kept
         si = np.concatenate([q[0] for q in parts])
         lj = np.concatenate([q[1] for q in parts])
         if len(si) == 0:

@@ -63,6 +63,9 @@ MLP_OPT = {
 
 TSP_SMALL = ["burma14", "ulysses16", "gr17", "gr21", "ulysses22", "gr24", "fri26", "bayg29"]
 TSP_LARGE = ["dantzig42", "att48", "eil51", "berlin52", "st70", "kroA100"]
+# the other minimum-latency instances with a published optimum: csum, sequencing methods only
+MLP_EXTRA = sorted((n for n in MLP_OPT if n not in TSP_LARGE),
+                   key=lambda n: (int("".join(c for c in n if c.isdigit())), n))
 ATSP_SET = ["br17", "ftv33", "p43", "ft53", "ftv70"]
 VR_SET = [f"I_{n}_{m}_S_1-{s}_1" for n in (6, 8, 10, 12) for m, s in ((2, 9), (4, 124))]
 VR_LARGE = ["I_50_10_S_1-9_1"]
@@ -78,24 +81,31 @@ def _ext_dir() -> Path:
 
 EXACT = ("cpsat", "mip-highs", "mip")
 HEURISTICS = ("greedy", "ls", "lns")
+# single-agent sequencing methods (issue 15): on the TSPLIB imports only (one agent)
+SEQUENCING = ("seq-exact", "seq-ls")
 
 
 def plan_runs(small_limit: float, large_limit: float, mip_limit: float,
               mip_max_tasks: int, heuristics: tuple[str, ...] = HEURISTICS,
-              mlp_limit: float = 60.0, only: set[str] | None = None) -> list[dict[str, Any]]:
+              mlp_limit: float = 60.0, only: set[str] | None = None,
+              sequencing: tuple[str, ...] = SEQUENCING) -> list[dict[str, Any]]:
     """Every (set, instance, objective, method, limit) the report runs: the exact models, and
-    ``heuristics`` with the same limit as ``cpsat``; on the minimum-latency instances of 42+
-    nodes (``csum``) every method gets ``mlp_limit``."""
+    ``heuristics`` with the same limit as ``cpsat``; ``sequencing`` on the TSPLIB sets, and
+    alone on the minimum-latency instances of :data:`MLP_EXTRA`; on the minimum-latency
+    instances of 42+ nodes (``csum``) every method gets ``mlp_limit``."""
     runs: list[dict[str, Any]] = []
 
     def add(st: str, name: str, path: str, closing: bool, fmt: str, objs: list[str],
-            tasks: int, limit: float, published: dict[str, float | None]) -> None:
+            tasks: int, limit: float, published: dict[str, float | None],
+            alone: bool = False) -> None:
         if only is not None and name not in only:
             return
         for obj in objs:
             methods = ["cpsat"] + (["mip-highs", "mip"] if tasks <= mip_max_tasks else [])
             methods += list(heuristics)
-            mlp = st == "tsp+mlp" and obj == "csum" and name in TSP_LARGE
+            methods = (list(sequencing) if alone else
+                       methods + (list(sequencing) if fmt == "tsplib" else []))
+            mlp = st == "tsp+mlp" and obj == "csum" and (name in TSP_LARGE or name in MLP_EXTRA)
             for m in methods:
                 lim = mlp_limit if mlp else (mip_limit if m.startswith("mip") else limit)
                 runs.append({"set": st, "instance": name, "path": path, "closing": closing,
@@ -107,6 +117,10 @@ def plan_runs(small_limit: float, large_limit: float, mip_limit: float,
         add("tsp+mlp", name, f"mlp-tsplib/{name}.tsp", True, "tsplib", ["cmax", "csum"], n,
             small_limit if name in TSP_SMALL else large_limit,
             {"cmax": TSP_OPT.get(name), "csum": MLP_OPT.get(name)})
+    for name in MLP_EXTRA:
+        n = int("".join(c for c in name if c.isdigit()))
+        add("tsp+mlp", name, f"mlp-tsplib/{name}.tsp", True, "tsplib", ["csum"], n, large_limit,
+            {"csum": MLP_OPT.get(name)}, alone=True)
     for name in ATSP_SET:
         n = int("".join(c for c in name if c.isdigit())) + 1
         add("atsp", name, f"atsp-tsplib/{name}.atsp", True, "tsplib", ["cmax"], n,
@@ -269,6 +283,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="run the MIPs only up to this many tasks")
     p.add_argument("--heuristics", default=",".join(HEURISTICS),
                    help="anytime/constructive methods run beside the exact ones (same limit as cpsat)")
+    p.add_argument("--sequencing", default=",".join(SEQUENCING),
+                   help="single-agent sequencing methods run on the TSPLIB sets ('' for none)")
     p.add_argument("--mlp-limit", type=float, default=60.0,
                    help="seconds for every method on the minimum-latency instances of 42+ nodes")
     p.add_argument("--only", default=None, help="comma-separated instance names (a subset)")
@@ -278,7 +294,8 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     planned = plan_runs(a.small_limit, a.large_limit, a.mip_limit, a.mip_max_tasks,
                         tuple(m for m in a.heuristics.split(",") if m), a.mlp_limit,
-                        set(a.only.split(",")) if a.only else None)
+                        set(a.only.split(",")) if a.only else None,
+                        tuple(m for m in a.sequencing.split(",") if m))
     csv_path, out = Path(a.csv), Path(a.out)
     command = study_command("matap.bench.studies.external", argv)
     from matap.bench.store import ResultStore, as_number
