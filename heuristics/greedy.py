@@ -31,6 +31,7 @@ from matap.mdp import DeadEnd, InfeasibleInstance, State, check_objective
 from matap.result import Result
 
 from ._tickets import link_transfer
+from .sequence import must_be_last
 
 _TIE = 1e-9
 
@@ -79,9 +80,12 @@ def tie_key(inst: Instance, objective: str) -> np.ndarray:
     return inst.duration.astype(np.float64) if objective == "csum" else -tails(inst)
 
 
-def choose(state: State, key: np.ndarray) -> tuple[int, tuple[int, ...]]:
+def choose(state: State, key: np.ndarray,
+           defer: np.ndarray | None = None) -> tuple[int, tuple[int, ...]]:
     """The greedy action in ``state``: the valid task of earliest completion (ties: smallest
-    ``key``, then lowest index) with its earliest-starting agents.
+    ``key``, then lowest index) with its earliest-starting agents. A task of ``defer`` (tasks
+    of one skill that must be done last, :func:`matap.heuristics.sequence.must_be_last`) is
+    taken only when no other task of its skill remains (or nothing else is valid).
 
     Raises :class:`matap.mdp.DeadEnd` when no task is valid.
     """
@@ -89,6 +93,12 @@ def choose(state: State, key: np.ndarray) -> tuple[int, tuple[int, ...]]:
     if not valid.any():
         raise DeadEnd(f"{state.n_remaining} tasks left and no valid action")
     z = np.where(valid, completion_times(state), np.inf)
+    if defer is not None:
+        req = state.inst.required
+        others = (req & (state.remaining & ~defer)[:, None]).any(axis=0)  # per skill
+        wait = defer & valid & (req & others[None, :]).any(axis=1)
+        if wait.any() and np.isfinite(np.where(wait, np.inf, z)).any():
+            z = np.where(wait, np.inf, z)
     cand = np.flatnonzero(z <= z.min() + _TIE)
     t = int(cand[np.argmin(key[cand])]) if len(cand) > 1 else int(cand[0])
     return t, state.earliest_agents(t)
@@ -109,8 +119,10 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None,
         return Result("greedy", objective, None, None, None, "infeasible",
                       time.perf_counter() - t0, {"reason": str(e)})
     key = tie_key(inst, objective)
+    defer = must_be_last(inst, objective)
+    defer = defer if defer.any() else None
     while not state.done:
-        t, agents = choose(state, key)
+        t, agents = choose(state, key, defer)
         state.step(t, agents, check=False)
     return Result("greedy", objective, state.plan(), state.objective_value(objective), None,
                   "feasible", time.perf_counter() - t0, {})

@@ -151,6 +151,39 @@ def is_sequencing(inst: Instance) -> bool:
     return True
 
 
+def must_be_last(inst: Instance, objective: str) -> np.ndarray:
+    """(T,) bool: the tasks of blocks that no plan can do before another task of their agent
+    without being worse than a plan doing them last (empty unless :func:`is_sequencing`).
+
+    A block B (a chain; not the agent's forced first one) qualifies when every transfer out of
+    its last task t to another task of the agent exceeds V, the agent's part of ``objective``
+    for its blocks in file order with B moved to the end: in a plan where B is not last, the
+    task after t ends no earlier than that transfer, so the agent's part exceeds V. This is how
+    a closing task is modelled (the TSPLIB imports' ``RET``: the transfers out of it are a
+    constant above the file order's objective). Dispatching rules use it to keep such a block
+    for the end (``greedy``).
+    """
+    objective = check_objective(objective)
+    out = np.zeros(inst.n_tasks, dtype=bool)
+    try:
+        probs = sequencing_problems(inst)
+    except MatapInputError:
+        return out
+    for p in probs:
+        blocks = p.blocks()
+        if len(blocks) < 2:
+            continue
+        blocks.sort(key=lambda c: c[0] != p.first)  # the forced first block stays first
+        for b in blocks:
+            if b[0] == p.first:
+                continue
+            others = [v for c in blocks if c is not b for v in c]
+            ref = [v for c in blocks if c is not b for v in c] + b
+            if p.transfer[b[-1], others].min() > p.value(ref, objective):
+                out[p.tasks[b]] = True
+    return out
+
+
 def plan_of(inst: Instance, probs: list[AgentProblem], orders: list[list[int]]) -> Plan:
     """The plan doing ``orders[i]`` (local task numbers of ``probs[i]``) on each agent."""
     seqs: list[list[int]] = [[] for _ in range(inst.n_agents)]

@@ -171,3 +171,38 @@ def test_cli_bad_input_exit_2(tmp_path, capsys) -> None:
     assert out.exists()
     with pytest.raises(MatapInputError, match="starts"):
         methods.solve("seq-ls", one, "csum", starts=0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 100_000), st.sampled_from(["cmax", "csum"]))
+def test_a_closing_task_is_last_for_greedy_and_the_optimum(seed: int, objective: str) -> None:
+    """A task whose transfers out exceed the file order's objective (how the TSPLIB imports
+    model RET) is flagged by must_be_last, greedy does it last, and so does every optimum."""
+    doc = random_instance(seed, n_tasks=(3, 7), agents_per_skill=1, p_multi=0.0, n_skills=(1, 1),
+                          p_link=0.0, p_next=0.0).to_dict()
+    T = len(doc["tasks"])
+    base = Instance.from_dict(doc)
+    p = sequence.sequencing_problems(base)[0]
+    big = p.value(list(range(T)), objective) + 1.0
+    for s in doc["transfer"]:
+        for v in range(T - 1):
+            doc["transfer"][s][T - 1][v] = big
+    for a in doc.get("agent_transfer", {}) or {}:
+        for v in range(T - 1):
+            doc["agent_transfer"][a][T - 1][v] = big
+    inst = Instance.from_dict(doc)
+    flagged = sequence.must_be_last(inst, objective)
+    assert flagged.tolist() == [False] * (T - 1) + [True]
+    g = methods.solve("greedy", inst, objective)
+    assert g.plan.sequences[0].tolist()[-1] == T - 1
+    ref = methods.solve("enum", inst, objective)
+    assert ref.plan.sequences[0].tolist()[-1] == T - 1
+    assert g.value >= ref.value - 1e-9
+
+
+def test_must_be_last_is_empty_off_the_form() -> None:
+    from matap.datacenter import generate
+
+    for seed in range(4):
+        inst = generate(6, seed=seed)
+        assert not sequence.must_be_last(inst, "csum").any()
