@@ -277,6 +277,19 @@ class ResultStore:
         self.close()
 
 
+def write_table(path: str | Path, rows: Sequence[Mapping[str, Any]]) -> Path:
+    """Write a one-shot summary table (nothing to resume) as CSV all at once: the columns are
+    the first row's keys; the file is replaced atomically (:func:`matap.jsonio.atomic_write`),
+    so a killed run leaves the previous file or the new one, never a short one."""
+    from matap.jsonio import atomic_write
+
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]) if rows else [], lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return atomic_write(path, buf.getvalue().encode())
+
+
 def as_number(_name: str, v: Any) -> Any:
     """A :meth:`ResultStore.mismatch` normaliser: numbers compare as numbers (``60`` ==
     ``60.0``), anything else as text, empty as None."""

@@ -24,13 +24,13 @@ evaluator scores both objectives of its plan.
 from __future__ import annotations
 
 import argparse
-import csv
 import time
 from pathlib import Path
 
 import numpy as np
 
 from matap import datacenter as dc
+from matap.bench.store import write_table
 from matap.heuristics._tickets import tickets
 from matap.heuristics.rules import solve_rule
 from matap.plan import evaluate
@@ -114,10 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     for group, label, change, agents in tqdm(knobs(), desc="sensitivity"):
         r = rule_ratios(base.replace(**change), args.sensitivity_count, agents=agents)
         rows.append({"group": group, "setting": label, **{k: round(v, 3) for k, v in r.items()}})
-    with open(out / "sensitivity.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_table(out / "sensitivity.csv", rows)
     checks = []
     for name in ("paper", "spec"):
         for seed0 in (0, TABLE1_SEED0):

@@ -17,13 +17,13 @@ a reference. Writes ``OUT/report.md`` and ``OUT/results.csv``.
 from __future__ import annotations
 
 import argparse
-import csv
 import time
 from pathlib import Path
 
 import numpy as np
 
 from matap import datacenter as dc
+from matap.bench.store import write_table
 from matap.heuristics.rules import READINGS, RULES, solve_rule
 from matap.plan import evaluate
 
@@ -93,10 +93,7 @@ def main(argv: list[str] | None = None) -> int:
                      "vs_append_cmax": c2[0], "vs_append_csum": c2[1], "time_s": times[key]})
         lines.append(f"| {r} | {rd} | {ch} | {v[:, 0].mean():.1f} | {c1[0]:+.2f}% | {c2[0]:+.2f}% "
                      f"| {v[:, 1].mean():.0f} | {c1[1]:+.2f}% | {c2[1]:+.2f}% | {times[key]:.2f} s |")
-    with open(outdir / "results.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_table(outdir / "results.csv", rows)
     (outdir / "report.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {outdir / 'report.md'}")
     return 0
