@@ -22,10 +22,10 @@ Lower bound (Lagrangian relaxation of "every task exactly once"): with multiplie
 the cheapest *walk* of n positions from 0 that never goes u -> v -> u (2-cycle elimination),
 arc costs w_k c_uv - lambda_v, plus sum lambda_v, is a lower bound; it is computed backwards
 in O(n^3) (best and second-best successor per position and task) and the multipliers are
-improved by subgradient steps (Polyak's step towards the incumbent). Its best value equals the
-linear relaxation of the position-indexed formulation with the 2-cycle constraints, which is
-much stronger than the same formulation without them (burma14 with RET: 20,126 against 17,189,
-optimum 20,315).
+improved by subgradient steps (Polyak's step towards the incumbent). The Lagrangian dual is
+the linear relaxation of the position-indexed formulation over walks without 2-cycles (the
+relaxation of Abeledo et al. 2013 before cuts); subgradient steps approach it from below, and
+every step's value is a valid bound (burma14 with RET: 20,126, optimum 20,315).
 
 Exact search (Held and Karp's dynamic programme with position weights): states (set S of
 tasks done, last task j) layer by layer; since the weights depend on |S| only, a state's cost
