@@ -92,7 +92,8 @@ def plan_runs(small_limit: float, large_limit: float, mip_limit: float,
     """Every (set, instance, objective, method, limit) the report runs: the exact models, and
     ``heuristics`` with the same limit as ``cpsat``; ``sequencing`` on the TSPLIB sets, and
     alone on the minimum-latency instances of :data:`MLP_EXTRA`; on the minimum-latency
-    instances of 42+ nodes (``csum``) every method gets ``mlp_limit``."""
+    instances of 42+ nodes (``csum``) every method gets ``mlp_limit``, and ``seq-exact`` gets
+    it on every minimum-latency instance."""
     runs: list[dict[str, Any]] = []
 
     def add(st: str, name: str, path: str, closing: bool, fmt: str, objs: list[str],
@@ -108,6 +109,8 @@ def plan_runs(small_limit: float, large_limit: float, mip_limit: float,
             mlp = st == "tsp+mlp" and obj == "csum" and (name in TSP_LARGE or name in MLP_EXTRA)
             for m in methods:
                 lim = mlp_limit if mlp else (mip_limit if m.startswith("mip") else limit)
+                if m == "seq-exact" and st == "tsp+mlp" and obj == "csum":
+                    lim = mlp_limit  # the minimum-latency proofs are measured at 60 s (issue 15)
                 runs.append({"set": st, "instance": name, "path": path, "closing": closing,
                              "fmt": fmt, "objective": obj, "method": m,
                              "time_limit": lim, "published": published.get(obj)})
@@ -289,6 +292,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="seconds for every method on the minimum-latency instances of 42+ nodes")
     p.add_argument("--only", default=None, help="comma-separated instance names (a subset)")
     p.add_argument("--note", default="", help="a line for the report header (how rows came)")
+    p.add_argument("--redo", default="", help="comma-separated methods whose stored rows are "
+                   "computed again (e.g. after a change of the method)")
     p.add_argument("--csv", default="reports/external.csv")
     p.add_argument("--out", default="reports/external.md")
     a = p.parse_args(argv)
@@ -300,8 +305,9 @@ def main(argv: list[str] | None = None) -> int:
     command = study_command("matap.bench.studies.external", argv)
     from matap.bench.store import ResultStore, as_number
 
+    redo = {m for m in a.redo.split(",") if m}
     with ResultStore(csv_path.parent, FIELDS, ("instance", "objective", "method"),
-                     name=csv_path.name) as store:
+                     name=csv_path.name, drop=lambda row: row["method"] in redo) as store:
         store.refuse_other_settings(((_key(r), {"time_limit": r["time_limit"]}) for r in planned),
                                     as_number, hint="choose another --csv, or the limits it was "
                                     "made with")
