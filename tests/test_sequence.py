@@ -206,3 +206,25 @@ def test_must_be_last_is_empty_off_the_form() -> None:
     for seed in range(4):
         inst = generate(6, seed=seed)
         assert not sequence.must_be_last(inst, "csum").any()
+
+
+@pytest.mark.skipif(not EXT.exists(), reason="shared/benchmarks/external not present")
+def test_external_study_plans_the_sequencing_methods_and_redoes_a_method(tmp_path, monkeypatch) -> None:
+    from matap.bench.studies import external
+
+    planned = external.plan_runs(10, 15, 8, 17)
+    seq = [r for r in planned if r["method"].startswith("seq-")]
+    assert seq and all(r["fmt"] == "tsplib" for r in seq)  # never on Vallada-Ruiz (several agents)
+    assert all(r["time_limit"] == 60 for r in seq if r["method"] == "seq-exact"
+               and r["set"] == "tsp+mlp" and r["objective"] == "csum")
+    assert {r["instance"] for r in seq if r["set"] == "tsp+mlp" and r["objective"] == "csum"} >= \
+        set(external.MLP_OPT)
+    args = ["--only", "I_6_2_S_1-9_1", "--heuristics", "greedy", "--mip-max-tasks", "0",
+            "--small-limit", "5", "--csv", str(tmp_path / "r.csv"), "--out", str(tmp_path / "r.md")]
+    assert external.main(args) == 0
+    calls: list[tuple] = []
+    run_one = external.run_one
+    monkeypatch.setattr(external, "run_one", lambda r: calls.append(external._key(r)) or run_one(r))
+    assert external.main(args) == 0 and calls == []
+    assert external.main([*args, "--redo", "greedy"]) == 0
+    assert calls == [("I_6_2_S_1-9_1", "cmax", "greedy")]
