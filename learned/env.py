@@ -162,6 +162,7 @@ class BatchedEnv:
                 if not self.trivially_safe[k] and instances[k].n_tasks:
                     self.mirrors[b] = State(instances[k], safe=True)  # may raise Infeasible
         self.safe = safe
+        self._mirrored = any(m is not None for m in self.mirrors)
 
     # ------------------------------------------------------------------ queries
     @property
@@ -267,25 +268,24 @@ class BatchedEnv:
         self.max_ready[rows] = torch.maximum(self.max_ready[rows], z)
         self.remaining[rows, t] = False
         self.n_remaining[rows] -= 1
-        inst = self.inst_of[rows]
-        for s in range(self.S):
-            sel = use[:, s]
-            if not bool(sel.any()):
-                continue
-            r, tt_, a = rows[sel], t[sel], agc[sel, s]
-            zz = z[sel]
-            self.bound_at[r, s, tt_] = -1
+        # every (row, skill) pair that takes an agent, in one go: within a step the pairs
+        # touch distinct agents and distinct (row, skill) entries, so the writes do not overlap
+        # (successors on two skills may be the same task: its npred is decremented per skill)
+        pj, ps = torch.nonzero(use, as_tuple=True)
+        if len(pj):
+            r, tt_, a, zz = rows[pj], t[pj], agc[pj, ps], z[pj]
+            self.bound_at[r, ps, tt_] = -1
             was_bound = self.bound[r, a] >= 0
-            nx = self.succ[r, s, tt_]
+            nx = self.succ[r, ps, tt_]
             self.bound[r, a] = nx
             hn = nx >= 0
-            self.bound_at[r[hn], s, nx[hn]] = a[hn]
-            self.free[r, s] += (~hn).long() - (~was_bound).long()
+            self.bound_at[r[hn], ps[hn], nx[hn]] = a[hn]
+            self.free[r, ps] += (~hn).long() - (~was_bound).long()
             self.ready[r, a] = zz
             self.pos[r, a] = tt_
-            ii = inst[sel]
+            ii = self.inst_of[r]
             self.avail[r, a] = zz[:, None] + self.transfer_i[ii, self.tindex_i[ii, a], tt_]
-            self.npred[r[hn], nx[hn]] -= 1
+            self.npred.index_put_((r[hn], nx[hn]), torch.full_like(nx[hn], -1), accumulate=True)
         tfull = torch.full((self.B,), -1, dtype=torch.long, device=self.device)
         tfull[live] = t
         afull = torch.full((self.B, self.S), -1, dtype=torch.long, device=self.device)
@@ -294,7 +294,7 @@ class BatchedEnv:
         self.act_agents.append(afull)
         self.act_live.append(live)
         self.steps += 1
-        if self.safe:
+        if self.safe and self._mirrored:
             tl, al = t.tolist(), torch.where(use, ag, -1).tolist()
             for j, b in enumerate(rows.tolist()):
                 m = self.mirrors[b]

@@ -50,10 +50,48 @@ class Obs:
 
     task_x: torch.Tensor  # (B, T, Ft)
     agent_x: torch.Tensor  # (B, A, Fa)
-    at_x: torch.Tensor  # (B, A, T, Fat)
+    at_x: torch.Tensor | None  # (B, A, T, Fat); None: not built (``observe(at=False)``)
     task_mask: torch.Tensor  # (B, T) remaining real tasks
     agent_mask: torch.Tensor  # (B, A)
     valid: torch.Tensor  # (B, T) the env's task mask
+    env: BatchedEnv | None = None  # the env observed (for :meth:`at_column`)
+
+    def at_column(self, t: torch.Tensor) -> torch.Tensor:
+        """(B, A, Fat): the agent-task features of task ``t[b]`` on each row (the same values
+        as ``at_x[rows, :, t]``; computed for that column only when ``at_x`` was not built)."""
+        if self.at_x is not None:
+            return self.at_x[torch.arange(t.shape[0], device=t.device), :, t]
+        return at_column(self.env, t)
+
+
+def _tref(env: BatchedEnv) -> torch.Tensor:
+    """(B,) the reference time of each row: its earliest agent ready time (0 without agents)."""
+    real_a = env.agent_real
+    big = torch.finfo(env.ready.dtype).max
+    tref = torch.where(real_a, env.ready, big).min(dim=1).values
+    return torch.where(real_a.any(1), tref, 0.0)
+
+
+def at_column(env: BatchedEnv, t: torch.Tensor) -> torch.Tensor:
+    """(B, A, Fat) float32: the agent-task features of :func:`observe` for the one task ``t[b]``
+    of each row, computed for that column only (element by element the same operations, so the
+    same values)."""
+    rows = env.rows
+    tref = _tref(env)
+    sc3 = env.scale[:, None]
+    av = env.avail[rows, :, t]  # (B, A)
+    sk = env.skill.clamp(min=0)
+    req_a = env.req[rows, t].gather(1, sk) & env.agent_real & env.remaining[rows, t][:, None]
+    bat = env.bound_at[rows, :, t].gather(1, sk)  # (B, A)
+    mine = env.bound == t[:, None]
+    allowed = req_a & (((env.bound < 0) & (bat < 0)) | mine)
+    at = torch.stack([
+        ((av - env.ready) / sc3).clamp(-CLIP, CLIP),
+        ((av - tref[:, None]) / sc3).clamp(-CLIP, CLIP),
+        mine.double(),
+        allowed.double(),
+    ], dim=2).float()
+    return at * env.agent_real[:, :, None]
 
 
 def tt_features(env: BatchedEnv) -> torch.Tensor:
@@ -67,15 +105,14 @@ def tt_features(env: BatchedEnv) -> torch.Tensor:
     return x.permute(0, 2, 3, 1).float().contiguous()
 
 
-def observe(env: BatchedEnv, valid: torch.Tensor | None = None) -> Obs:
+def observe(env: BatchedEnv, valid: torch.Tensor | None = None, *, at: bool = True) -> Obs:
     """The dynamic features of the current states (``valid``: the env's task mask, computed
-    when not given)."""
+    when not given). ``at`` False: the agent-task features are not built (``at_x`` None; the
+    decoder takes the chosen task's column from :meth:`Obs.at_column`)."""
     if valid is None:
         valid = env.valid_tasks()
     real_a = env.agent_real
-    big = torch.finfo(env.ready.dtype).max
-    tref = torch.where(real_a, env.ready, big).min(dim=1).values
-    tref = torch.where(real_a.any(1), tref, 0.0)
+    tref = _tref(env)
     sc = env.scale[:, None]
 
     def shift(x: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
@@ -100,6 +137,8 @@ def observe(env: BatchedEnv, valid: torch.Tensor | None = None) -> Obs:
         shift(env.ready, sc)[..., None],
         (env.bound >= 0).double()[..., None],
     ], dim=2).float()
+    if not at:
+        return Obs(task_x, agent_x, None, env.remaining.clone(), real_a, valid, env)
     sc3 = env.scale[:, None, None]
     ar = torch.arange(env.T, device=env.device)
     at_x = torch.stack([
@@ -109,4 +148,4 @@ def observe(env: BatchedEnv, valid: torch.Tensor | None = None) -> Obs:
         allowed.double(),
     ], dim=3).float()
     at_x = at_x * real_a[:, :, None, None]
-    return Obs(task_x, agent_x, at_x, env.remaining.clone(), real_a, valid)
+    return Obs(task_x, agent_x, at_x, env.remaining.clone(), real_a, valid, env)

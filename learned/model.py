@@ -125,9 +125,10 @@ class MixedAttention(nn.Module):
         return (zg * z[:, :, :, None, :]).sum(-1).permute(0, 3, 1, 2)
 
     def scores(self, a0: torch.Tensor, c0: torch.Tensor, z: torch.Tensor | None,
-               bias: torch.Tensor | None = None) -> torch.Tensor:
+               bias: torch.Tensor | None = None, zt: torch.Tensor | None = None) -> torch.Tensor:
         """(B, H, N, M) raw scores <a_nm, c_nm> from a0 (B,H,N,d), c0 (B,H,M,d), z (B,N,M,e);
-        ``bias``: a precomputed :meth:`edge_bias` (regrouped mode only)."""
+        ``bias``: a precomputed :meth:`edge_bias` (regrouped mode only); ``zt``: z transposed
+        to (B, M, N, e) and contiguous, when the caller has it (the same values, no copy)."""
         s = a0 @ c0.transpose(-1, -2)
         if z is None:
             return s
@@ -140,18 +141,27 @@ class MixedAttention(nn.Module):
         s = s.add_((p @ z.transpose(2, 3)).transpose(1, 2))  # in place: s is a fresh product
         # <Wz1 z_nm, c0_m>: batch over (b, m): (N, e) @ (e, H)
         q = torch.einsum("bhmd,hde->bmeh", c0, self.wz1)
-        s = s.add_((z.transpose(1, 2) @ q).permute(0, 3, 2, 1))
+        s = s.add_(((z.transpose(1, 2) if zt is None else zt) @ q).permute(0, 3, 2, 1))
         return s.add_(self.edge_bias(z) if bias is None else bias)
 
     def attend(self, src: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
                tgt: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
-               z: torch.Tensor | None, src_mask: torch.Tensor,
-               bias: torch.Tensor | None = None) -> torch.Tensor:
-        """Attention from the source projections to the targets; (B, M, D) before ``wo``."""
+               z: torch.Tensor | None, src_mask: torch.Tensor | None,
+               bias: torch.Tensor | None = None, zt: torch.Tensor | None = None) -> torch.Tensor:
+        """Attention from the source projections to the targets; (B, M, D) before ``wo``.
+        ``src_mask`` None: every source is real (the mask would change nothing); ``zt``: see
+        :meth:`scores`."""
         a0, _, v = src
         _, c0, _ = tgt
-        s = 10.0 * torch.tanh(self.scores(a0, c0, z, bias) / math.sqrt(self.d))
-        s = s.masked_fill(~src_mask[:, None, :, None], NEG)
+        s = self.scores(a0, c0, z, bias, zt)
+        if torch.is_grad_enabled() and s.requires_grad:
+            s = 10.0 * torch.tanh(s / math.sqrt(self.d))
+            if src_mask is not None:
+                s = s.masked_fill(~src_mask[:, None, :, None], NEG)
+        else:  # inference: the same operations in place (bit for bit the same values)
+            s = s.div_(math.sqrt(self.d)).tanh_().mul_(10.0)
+            if src_mask is not None:
+                s = s.masked_fill_(~src_mask[:, None, :, None], NEG)
         alpha = torch.softmax(s, dim=2)
         out = torch.einsum("bhnm,bhnd->bhmd", alpha, v)
         B, H, M, d = out.shape
@@ -169,16 +179,24 @@ class Layer(nn.Module):
         self.alpha2 = nn.Parameter(torch.zeros(()))
 
     def forward(self, ht: torch.Tensor, ha: torch.Tensor, z_tt: torch.Tensor, z_at: torch.Tensor,
-                tmask: torch.Tensor, amask: torch.Tensor,
-                tt_bias: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                tmask: torch.Tensor | None, amask: torch.Tensor | None,
+                tt_bias: torch.Tensor | None = None,
+                zt: tuple[torch.Tensor, torch.Tensor] | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """One layer; a mask None means every node of that type is real. ``zt``: the task-task
+        and agent-task edges transposed ((B, T, T, e), (B, T, A, e), contiguous), shared by
+        the layers of a pass (inference; the same values as transposing here)."""
         att = self.att
         pt, pa = att.project(ht), att.project(ha)
         at_bias = att.edge_bias(z_at) if att.mode == "regrouped" else None  # once for both
-        dt = att.wo(att.attend(pt, pt, z_tt, tmask, tt_bias)
-                    + att.attend(pa, pt, z_at, amask, at_bias))
+        zt = (None, None) if zt is None else zt
+        z_ta = z_at.transpose(1, 2) if zt[1] is None else zt[1]
+        dt = att.wo(att.attend(pt, pt, z_tt, tmask, tt_bias, zt[0])
+                    + att.attend(pa, pt, z_at, amask, at_bias, zt[1]))
         da = att.wo(att.attend(pa, pa, None, amask)
-                    + att.attend(pt, pa, z_at.transpose(1, 2), tmask,
-                                 None if at_bias is None else at_bias.transpose(2, 3)))
+                    + att.attend(pt, pa, z_ta, tmask,
+                                 None if at_bias is None else at_bias.transpose(2, 3),
+                                 None if zt[1] is None else z_at))
         ht = ht + self.alpha1 * dt
         ha = ha + self.alpha1 * da
         ht = ht + self.alpha2 * self.ff(ht)
@@ -233,8 +251,15 @@ class PolicyNet(nn.Module):
         else:
             z_tt, biases = tt_cached
         z_at = self.at_in(at_x)
+        # a mask with every source real changes nothing: skip it (None)
+        tm = None if bool(tmask.all()) else tmask
+        am = None if bool(amask.all()) else amask
+        zt = None
+        if self.cfg.attention == "regrouped" and not torch.is_grad_enabled():
+            # the transposed edges, made contiguous once per pass for every layer
+            zt = (z_tt.transpose(1, 2).contiguous(), z_at.transpose(1, 2).contiguous())
         for layer, bias in zip(self.layers, biases, strict=True):
-            ht, ha = layer(ht, ha, z_tt, z_at, tmask, amask, bias)
+            ht, ha = layer(ht, ha, z_tt, z_at, tm, am, bias, zt)
         return ht, ha
 
     def tt_cache(self, tt_static: torch.Tensor) -> tuple[torch.Tensor, list]:
@@ -303,7 +328,7 @@ class PolicyNet(nn.Module):
         B, A, _ = ha.shape
         rows = torch.arange(B, device=ha.device)
         hsel = ht[rows, t][:, None, :].expand(-1, A, -1)
-        at = obs.at_x[rows, :, t]  # (B, A, Fat)
+        at = obs.at_column(t) if hasattr(obs, "at_column") else obs.at_x[rows, :, t]  # (B,A,Fat)
         return self.agent_head(torch.cat([ha, hsel, obs.agent_x, at], dim=2)).squeeze(2)
 
 

@@ -44,8 +44,9 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     with torch.inference_mode():
         cache = model.tt_cache(tt)
         while not env.all_done:
-            obs = observe(env)
-            if step % k == 0 or ht is None:
+            enc = step % k == 0 or ht is None
+            obs = observe(env, at=enc)  # the agent-task features: only for a backbone pass
+            if enc:
                 ids = None
                 if model.cfg.random_ids:
                     ids = (uniform(keys, step, STREAM_IDS, 2 * t_idx),
