@@ -178,8 +178,9 @@ def checkpoints(limit: float) -> list[float]:
 # ---------------------------------------------------------------------- report
 def chart(rows: Sequence[dict[str, str]], ref: dict, objective: str, methods: Sequence[str],
           limit: float, path: Path) -> None:
-    """One PNG: per method, the mean best value / best known against time (solid) and the mean
-    best bound / best known (dashed, where the method has one); log time axis."""
+    """One PNG, two panels with a log time axis: per method, the mean best value / best known
+    (left) and the mean best bound / best known (right, for the methods whose bound moves; the
+    combinatorial bound as a dotted line)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -193,8 +194,11 @@ def chart(rows: Sequence[dict[str, str]], ref: dict, objective: str, methods: Se
     lo = max(1e-3, min([json.loads(r["trace"])[0][0] for r in sel if r["trace"] != "[]"]
                        or [limit / 1000]) * 0.8)
     times = list(np.geomspace(lo, limit * 1.05, 240))
+    src = {ref[(i, objective)][1] for i in insts}
+    best_label = ("best known (matap-lib bks.csv)" if src == {"bks"} else
+                  "best known (best of this study)" if src == {"study"} else "best known")
     with plt.rc_context(FONT):
-        fig, ax = plt.subplots(figsize=(7.5, 4.4))
+        fig, (ax, axb) = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
         for k, m in enumerate(methods):
             rs = [r for r in sel if r["method"] == m]
             if not rs:
@@ -206,32 +210,38 @@ def chart(rows: Sequence[dict[str, str]], ref: dict, objective: str, methods: Se
                                      "drawstyle": "steps-post"})
                 b = mean_curve(rs, ref, times, 2)
                 if any(not math.isnan(x) for x in b) and not all(_fixed_bound(r) for r in rs):
-                    ax.plot(times, b, color=style["color"], linestyle="--", linewidth=1.2,
-                            drawstyle="steps-post", label=f"{m} bound")
+                    axb.plot(times, b, **{**style, "linestyle": "--", "markevery": (7 * k % 40, 40),
+                                          "drawstyle": "steps-post", "label": f"{m} bound"})
             else:  # final point only
-                vals = [float(r["value"]) / ref[(r["instance"], objective)][0] for r in rs
-                        if r["value"]]
-                ts = [float(r["time_s"]) for r in rs if r["value"]]
-                if vals:
-                    ax.plot([sum(ts) / len(ts)], [sum(vals) / len(vals)],
+                ok = [r for r in rs if r["value"]]
+                if ok:
+                    t = [sum(float(r["time_s"]) for r in ok) / len(ok)]
+                    ax.plot(t, [_mean([float(r["value"]) / ref[(r["instance"], objective)][0]
+                                       for r in ok])],
                             **{**style, "linestyle": "none", "markersize": 7,
                                "label": f"{m} (final point only)"})
+                    bs = [float(r["bound"]) / ref[(r["instance"], objective)][0] for r in ok
+                          if r["bound"]]
+                    if len(bs) == len(ok):
+                        axb.plot(t, [_mean(bs)], **{**style, "linestyle": "none",
+                                                    "markersize": 7,
+                                                    "label": f"{m} bound (final only)"})
         cb = [float(r["comb_bound"]) / ref[(r["instance"], objective)][0]
               for r in {r["instance"]: r for r in sel}.values()]
         if cb:
-            ax.axhline(sum(cb) / len(cb), color="0.45", linestyle=":", linewidth=1.3,
-                       label="combinatorial bound")
-        src = {ref[(i, objective)][1] for i in insts}
-        ax.axhline(1.0, color="0.2", linewidth=0.8,
-                   label="best known (matap-lib bks.csv)" if src == {"bks"} else
-                   "best known (best of this study)" if src == {"study"} else "best known")
-        ax.set_xscale("log")
-        ax.set_xlabel("time since the solve started, s (model building included; log scale)")
+            axb.axhline(_mean(cb), color="0.45", linestyle=":", linewidth=1.5,
+                        label="combinatorial bound (lns's bound)")
+        for a_ in (ax, axb):
+            a_.axhline(1.0, color="0.2", linewidth=0.8, label=best_label)
+            a_.set_xscale("log")
+            a_.set_xlabel("time since the solve started, s (log scale)")
+            a_.grid(True, which="both", alpha=0.25)
+            a_.legend(loc="best", frameon=False)
         ax.set_ylabel("mean over instances of value / best known")
-        ax.set_title(f"{objective}: best value (solid) and best bound (dashed) against time, "
-                     f"{len(insts)} instance{'s' if len(insts) != 1 else ''}")
-        ax.grid(True, which="both", alpha=0.25)
-        ax.legend(loc="best", ncol=2, frameon=False)
+        axb.set_ylabel("mean over instances of bound / best known")
+        n = f"{len(insts)} instance{'s' if len(insts) != 1 else ''}"
+        ax.set_title(f"{objective}: best value so far ({n})")
+        axb.set_title(f"{objective}: best bound so far ({n})")
         fig.tight_layout()
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=130)
