@@ -89,6 +89,7 @@ METHODS: dict[str, str] = {
     "mip": "matap.formulations.mip:solve_cbc",
     "mip-highs": "matap.formulations.mip:solve_highs",
     "lns": "matap.formulations.lns:solve",  # CP-SAT repairs windows of an incumbent (anytime)
+    "pooled": "matap.formulations.pooled:solve",  # CP-SAT, one pool per skill (a relaxation)
     # single-agent sequencing only (every task one skill, one agent per skill: TSPLIB imports)
     "seq-exact": "matap.formulations.trp:solve",  # bounded DP with a Lagrangian walk bound
     "seq-ls": "matap.heuristics.sequence:solve",  # GILS-RVND local search on blocks

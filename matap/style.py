@@ -33,11 +33,12 @@ METHOD_COLOURS: dict[str, str] = {
     "enum": "#B8860B",          # dark gold
     "seq-exact": "#6A3D9A",     # dark violet (single-agent sequencing)
     "seq-ls": "#FDBF6F",        # light orange (single-agent sequencing)
+    "pooled": "#4D4D4D",        # dark grey (exact/relaxation, one pool per skill)
 }
 METHOD_MARKERS: dict[str, str] = {
     "fcfs": "o", "spt": "v", "lpt": "^", "greedy": "s", "insertion": "P", "ls": "D", "lns": "X",
     "policy": "*", "policy-sample": "h", "cpsat": "o", "mip": "s", "mip-highs": "d", "enum": "x",
-    "seq-exact": "p", "seq-ls": "<",
+    "seq-exact": "p", "seq-ls": "<", "pooled": ">",
 }
 _RESERVE = ("#1B9E77", "#D95F02", "#7570B3", "#E7298A", "#66A61E", "#E6AB02", "#A6761D",
             "#1F78B4", "#B2DF8A", "#FB9A99")
