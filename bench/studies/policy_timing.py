@@ -9,11 +9,18 @@
    (:func:`bench.runner.run_job`, the path of a method without a batch solve).
 2. Scaling: greedy decoding per instance at 100 and 200 tickets (``--n-large`` instances each,
    batched), mean tasks and seconds per instance.
+3. ``--profile``: where the CPU time of one 200-ticket construction goes (cProfile, process
+   CPU time as timer), per part (backbone passes, attention, features, env, decoder, cache).
+4. ``--ab REV``: the learned package of git revision REV against the working tree's,
+   interleaved: CPU seconds per instance and whether every plan is identical.
+5. ``--quality N``: the re-encoding interval k at 200 tickets (``--quality-k``, the first is
+   the reference): paired objective difference (mean, standard error) and time.
 
 Seeds 5,200,000+ (never used in training). Torch threads: 1 (``$MATAP_TORCH_THREADS``). On
 the shared 2-core CPU the figures are pessimistic; the load average is reported.
 
-Usage: ``python bench/studies/policy_timing.py [--n 64] [--n-single 8] [--n-large 2]``.
+Usage: ``python bench/studies/policy_timing.py [--n 64] [--n-single 8] [--n-large 2]
+[--profile] [--ab REV] [--quality 8 --quality-k 2,4]``.
 """
 
 from __future__ import annotations
@@ -72,6 +79,127 @@ def scaling(tickets: int, n: int) -> dict:
             "per_instance_s": dt / n, "cpu_per_instance_s": cpu / n}
 
 
+def reencode_quality(n: int, ks: list[int | None], tickets: int = 200) -> dict:
+    """Greedy plans of ``n`` fresh instances of ``tickets`` tickets (seeds SEED0 + 20,000+) for
+    every re-encoding interval in ``ks`` (None: the default), both objectives: per-instance
+    objective values, CPU and wall seconds per instance, and the paired relative difference of
+    each k against the first (mean and standard error, in %)."""
+    from matap.learned.inference import solve_many
+
+    insts = list(_instances(n, tickets, offset=20_000).values())
+    out: dict = {"tickets": tickets, "n": n, "tasks": statistics.mean(i.n_tasks for i in insts),
+                 "ks": [str(k) for k in ks], "objectives": {}}
+    for obj in ("csum", "cmax"):
+        rows = {}
+        for k in ks:
+            t0, c0 = time.perf_counter(), time.process_time()
+            vals = [r.value for r in solve_many(insts, obj, reencode=k)]
+            rows[str(k)] = {"values": vals, "wall_per_instance_s": (time.perf_counter() - t0) / n,
+                            "cpu_per_instance_s": (time.process_time() - c0) / n}
+            print(obj, k, rows[str(k)], flush=True)
+        base = rows[str(ks[0])]["values"]
+        for k in ks[1:]:
+            d = [100.0 * (v / b - 1.0) for v, b in zip(rows[str(k)]["values"], base, strict=True)]
+            rows[str(k)]["diff_mean_pct"] = statistics.mean(d)
+            rows[str(k)]["diff_se_pct"] = (statistics.stdev(d) / len(d) ** 0.5) if len(d) > 1 else 0.0
+        out["objectives"][obj] = rows
+    return out
+
+
+# (label, file suffix, function name): the parts of a construction the profile reports
+PROFILE_PARTS = [
+    ("construction (whole)", "learned/rollout.py", "construct"),
+    ("backbone passes (encode: compaction, gathers, layers)", "learned/model.py", "encode"),
+    ("  layers (attention + feed-forward)", "learned/model.py", "forward"),
+    ("    attention blocks", "learned/model.py", "attend"),
+    ("      of which scores (node-node, node-edge, edge-edge terms)", "learned/model.py",
+     "scores"),
+    ("    agent-task edge biases (per layer)", "learned/model.py", "edge_bias"),
+    ("task-task cache (once per construction)", "learned/model.py", "tt_cache"),
+    ("features (observe)", "learned/features.py", "observe"),
+    ("env transition (step)", "learned/env.py", "step"),
+    ("decoder: task logits", "learned/model.py", "task_logits"),
+    ("decoder: agent logits", "learned/model.py", "agent_logits"),
+    ("env: agent choice mask", "learned/env.py", "agent_choice_mask"),
+]
+
+
+def profile_breakdown(tickets: int = 200, objective: str = "cmax") -> dict:
+    """cProfile (timer: process CPU time) of the greedy construction of one fresh instance
+    (seed SEED0 + 30,000): cumulative CPU seconds of the parts in :data:`PROFILE_PARTS`, the
+    number of backbone passes and of steps. cProfile's own overhead inflates the total."""
+    import cProfile
+    import pstats
+
+    from matap.learned.inference import solve_many
+
+    inst = next(iter(_instances(1, tickets, offset=30_000).values()))
+    pr = cProfile.Profile(time.process_time)
+    c0 = time.process_time()
+    pr.enable()
+    solve_many([inst], objective)
+    pr.disable()
+    total = time.process_time() - c0
+    st = pstats.Stats(pr).stats  # (file, line, name) -> (cc, nc, tt, ct, callers)
+    parts = []
+    for label, suffix, name in PROFILE_PARTS:
+        hits = [v for (f, _, fn), v in st.items() if fn == name and f.endswith(suffix)]
+        parts.append({"part": label, "calls": sum(h[1] for h in hits),
+                      "cpu_s": sum(h[3] for h in hits)})
+    return {"tickets": tickets, "tasks": inst.n_tasks, "objective": objective,
+            "cpu_s": total, "parts": parts}
+
+
+def ab_compare(rev: str, reps: int, n200: int, n40: int) -> dict:
+    """The learned package of git revision ``rev`` (exported to a temporary folder) against the
+    working tree's, interleaved ``reps`` times, greedy ``cmax`` and ``csum``: CPU seconds per
+    instance (the minimum over the repetitions: the least disturbed by other processes) on
+    ``n200`` instances of 200 tickets (one at a time) and ``n40`` of 40 tickets (one batch),
+    and whether every plan (each agent's task sequence) is identical."""
+    import importlib
+    import subprocess
+    import sys
+
+    from matap.learned.inference import solve_many
+
+    tmp = Path(tempfile.mkdtemp(prefix="policy_ab_"))
+    pkg = tmp / "learned_rev"
+    pkg.mkdir()
+    files = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "--name-only", rev, "learned/"],
+                           capture_output=True, text=True, check=True).stdout.split()
+    for f in files:
+        if f.endswith(".py"):
+            src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{f}"],
+                                 capture_output=True, text=True, check=True).stdout
+            (pkg / Path(f).name).write_text(src)
+    (pkg / "checkpoints").symlink_to(ROOT / "learned" / "checkpoints")
+    sys.path.insert(0, str(tmp))
+    old = importlib.import_module("learned_rev.inference")
+    sets = {"200": list(_instances(n200, 200, offset=40_000).values()),
+            "40": list(_instances(n40, 40, offset=40_000).values())}
+    out: dict = {"rev": rev, "reps": reps, "sets": {}}
+    for name, insts in sets.items():
+        for obj in ("csum", "cmax"):
+            cpu: dict = {"rev": [], "tree": []}
+            plans: dict = {}
+            for _ in range(reps):
+                for who, fn in (("rev", old.solve_many), ("tree", solve_many)):
+                    c0 = time.process_time()
+                    if name == "200":
+                        res = [fn([i], obj)[0] for i in insts]
+                    else:
+                        res = fn(insts, obj)
+                    cpu[who].append((time.process_time() - c0) / len(insts))
+                    plans[who] = [[[int(x) for x in q] for q in r.plan.sequences] for r in res]
+            out["sets"][f"{name}/{obj}"] = {
+                "n": len(insts), "tasks": statistics.mean(i.n_tasks for i in insts),
+                "rev_cpu_s": min(cpu["rev"]), "tree_cpu_s": min(cpu["tree"]),
+                "identical": plans["rev"] == plans["tree"]}
+            print("ab", name, obj, out["sets"][f"{name}/{obj}"], flush=True)
+    sys.path.remove(str(tmp))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     from matap.bench.header import command_line, load_average, machine_line
 
@@ -79,6 +207,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=64)
     ap.add_argument("--n-single", type=int, default=8)
     ap.add_argument("--n-large", type=int, default=2)
+    ap.add_argument("--quality", type=int, default=8,
+                    help="instances of 200 tickets for the re-encoding study (0: none)")
+    ap.add_argument("--quality-k", default="2,4",
+                    help="re-encoding intervals compared there (the first is the reference)")
+    ap.add_argument("--profile", action="store_true",
+                    help="profile one 200-ticket construction (CPU time per part)")
+    ap.add_argument("--ab", default=None, metavar="REV",
+                    help="compare the learned package of git revision REV with the working "
+                         "tree (CPU time, identical plans)")
+    ap.add_argument("--ab-reps", type=int, default=3)
     ap.add_argument("--out", default=str(REPORT))
     args = ap.parse_args(argv)
     import torch
@@ -99,6 +237,13 @@ def main(argv: list[str] | None = None) -> int:
     for tk in (100, 200):
         res["scaling"].append(scaling(tk, args.n_large))
         print(res["scaling"][-1], flush=True)
+    if args.profile:
+        res["profile"] = profile_breakdown()
+        print(res["profile"], flush=True)
+    if args.ab:
+        res["ab"] = ab_compare(args.ab, args.ab_reps, 2, 8)
+    if args.quality:
+        res["quality"] = reencode_quality(args.quality, [int(k) for k in args.quality_k.split(",")])
     res["load_end"] = load_average()
     res["machine"] = machine_line()
     Path(args.out).with_suffix(".json").write_text(json.dumps(res, indent=1))
@@ -139,6 +284,50 @@ def write_report(res: dict, path: Path) -> None:
                if r["tickets"] == 200 else "")
         L.append(f"| {r['tickets']} | {r['tasks']:.0f} | {r['n']} | {r['per_instance_s']:.2f} | "
                  f"{r['cpu_per_instance_s']:.2f} | {tgt} |")
+    if "profile" in res:
+        pr = res["profile"]
+        L += ["", f"## Where the time goes: one construction, {pr['tickets']} tickets "
+              f"({pr['tasks']} tasks), greedy {pr['objective']}", "",
+              f"cProfile with the process CPU time as timer (its overhead included): "
+              f"{pr['cpu_s']:.2f} s CPU in all; cumulative CPU seconds per part (a part "
+              "includes the indented parts below it).", "",
+              "| part | calls | CPU (s) | share |", "| --- | ---: | ---: | ---: |"]
+        for q in pr["parts"]:
+            L.append(f"| {q['part']} | {q['calls']} | {q['cpu_s']:.2f} | "
+                     f"{100 * q['cpu_s'] / pr['cpu_s']:.0f} % |")
+    if "ab" in res:
+        ab = res["ab"]
+        L += ["", f"## Before / after: the learned package of `{ab['rev']}` against this tree", "",
+              f"Interleaved, {ab['reps']} repetitions, the minimum CPU seconds per instance "
+              "(the repetition least disturbed by the other processes); plans compared agent "
+              "by agent, task by task (seeds 5,240,000+; 200 tickets one instance at a time, "
+              "40 tickets as one batch).", "",
+              "| tickets / objective | instances | mean tasks | before CPU s / instance | "
+              "after | after / before | plans identical |",
+              "| --- | ---: | ---: | ---: | ---: | ---: | --- |"]
+        for key, r in ab["sets"].items():
+            L.append(f"| {key} | {r['n']} | {r['tasks']:.0f} | {r['rev_cpu_s']:.2f} | "
+                     f"{r['tree_cpu_s']:.2f} | {r['tree_cpu_s'] / r['rev_cpu_s']:.2f} | "
+                     f"{'yes' if r['identical'] else 'NO'} |")
+    if "quality" in res:
+        qu = res["quality"]
+        k0 = qu["ks"][0]
+        L += ["", f"## Re-encoding interval at {qu['tickets']} tickets: quality and time", "",
+              f"{qu['n']} fresh instances (seeds 5,220,000+, mean {qu['tasks']:.0f} tasks), "
+              f"greedy, the backbone re-run every k steps (the shipped checkpoints were trained "
+              f"with k = 2); paired relative difference of the objective against k = {k0} "
+              "(positive: worse), mean and standard error over the instances.", "",
+              "| objective | k | mean objective | vs k = " + k0 + ": mean (%) | SE (%) | "
+              "CPU s / instance | wall s / instance |",
+              "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        for obj, rows in qu["objectives"].items():
+            for k, r in rows.items():
+                diff = ("-" if k == k0 else
+                        f"{r['diff_mean_pct']:+.2f} | {r['diff_se_pct']:.2f}")
+                if k == k0:
+                    diff = "- | -"
+                L.append(f"| {obj} | {k} | {statistics.mean(r['values']):.1f} | {diff} | "
+                         f"{r['cpu_per_instance_s']:.2f} | {r['wall_per_instance_s']:.2f} |")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(L) + "\n")
 
