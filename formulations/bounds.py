@@ -105,16 +105,101 @@ def cmax_bounds(inst: Instance) -> dict[str, float]:
         out["chain"] = float((es + td.duration + q).max())
     best = 0.0
     best_ap = 0.0
+    aps: dict[int, tuple[float, float]] = {}
     for ld in loads:
         if len(ld.tasks):
             tail = float(q[ld.tasks].min())
             best = max(best, ld.cmax_bound() + tail)
-            ap, cheapest = head_transfer_assignment(inst, ld.skill, td)
+            ap, cheapest = aps[ld.skill] = head_transfer_assignment(inst, ld.skill, td)
             if ap > cheapest:
                 best_ap = max(best_ap, (ld.ready_sum + float(ld.busy.sum()) - cheapest + ap)
                               / ld.n_agents + tail)
     out["skill"] = best
     out["skill_assignment"] = max(best, best_ap)
+    stair = 0.0
+    for ld in loads:
+        if len(ld.tasks):
+            ap, cheapest = aps[ld.skill]
+            work = float(ld.busy.sum()) + max(0.0, ap - cheapest)
+            ready = np.sort(td.ready[inst.agents_of_skill[ld.skill]])
+            for q_s in _first_queues(inst, ld.skill, td, es):
+                # r routes used: r C >= the r smallest ready times + work + queue idle
+                c_r = min((float(ready[:r].sum()) + work + q_s.idle_sum(r)) / r
+                          for r in range(1, ld.n_agents + 1))
+                stair = max(stair, c_r + float(q[ld.tasks].min()))
+    out["skill_stair"] = max(out["skill_assignment"], stair)
+    return out
+
+
+@dataclass(frozen=True)
+class _Queue:
+    """The first blocks of skill s's agents queueing on the agents of another skill s'.
+
+    At most ``n_free`` blocks of s have a head that does not need s'; with r agents of s
+    at work, at least k = r - n_free of them start with a head that needs s', and those k heads
+    share the c = |A_s'| agents of s' (each busy for the head's duration), from ``e0`` (their
+    earliest start) on. An agent of s waits before such a first head from its ready time plus
+    the initial transfer (at most ``reach``) until the head starts.
+    """
+
+    n_free: int
+    c: int
+    d: np.ndarray  # durations of the heads that need s', ascending
+    e0: float
+    reach: float
+
+    def starts(self, k: int) -> np.ndarray:
+        """Lower bounds on the k earliest starts among any k of the heads, in order: the i-th
+        (1-based) follows at least i - c completed heads on c agents."""
+        k = min(k, len(self.d))
+        out = np.full(max(k, 0), self.e0)
+        if k <= self.c:
+            return out
+        pre = np.concatenate([[0.0], np.cumsum(self.d)])
+        for i in range(self.c, k):
+            n = i - self.c + 1  # heads done before the (i+1)-th starts
+            out[i] += max(pre[n] / self.c, -(-n // self.c) * float(self.d[0]))
+        return out
+
+    def availability(self, ready: np.ndarray) -> np.ndarray:
+        """Lower bounds on the sorted times from which the m agents of s (ready times
+        ``ready``, ascending) can be busy on blocks: n_free of them from the earliest ready
+        time, the others from the queue's starts less ``reach``; the i-th smallest of each
+        list paired (the agents' count by any time is at most that of either list)."""
+        m = len(ready)
+        k = max(0, m - self.n_free)
+        st = np.maximum(self.starts(k) - self.reach, float(ready[0]))
+        sig = np.sort(np.concatenate([np.full(m - len(st), float(ready[0])), st]))
+        return np.maximum(ready, sig)
+
+    def idle_sum(self, r: int) -> float:
+        """A lower bound on the agents of s's total wait before their first blocks when r of
+        them work: the k heads' starts, at least k e0 plus the shortest-first start offsets on
+        c agents (the optimum of P_c || sum S_j over the k shortest heads), less k reach."""
+        k = min(r - self.n_free, len(self.d))
+        if k <= 0:
+            return 0.0
+        st = np.zeros(k)
+        for i in range(self.c, k):
+            st[i] = st[i - self.c] + float(self.d[i - self.c])
+        return max(0.0, k * self.e0 + float(st.sum()) - k * self.reach)
+
+
+def _first_queues(inst: Instance, s: int, td: TimeData, es: np.ndarray) -> list[_Queue]:
+    """One :class:`_Queue` per other skill s' whose agents are fewer than skill s's."""
+    heads = [b[0] for b in blocks(inst, s)]
+    ags = inst.agents_of_skill[s]
+    out = []
+    for s2 in range(inst.n_skills):
+        c = len(inst.agents_of_skill[s2])
+        if s2 == s or c == 0 or c >= len(ags):
+            continue
+        need = [h for h in heads if inst.required[h, s2]]
+        if len(need) <= c:
+            continue
+        reach = float(max(td.ready[a] + td.init[a, h] for a in ags for h in need))
+        out.append(_Queue(len(heads) - len(need), c, np.sort(td.duration[need]),
+                          float(es[need].min()), reach))
     return out
 
 
@@ -199,7 +284,58 @@ def csum_bounds(inst: Instance) -> dict[str, float]:
         best_w = max(best_w, wb + extra + const)
     out["skill"] = best
     out["skill_weighted"] = best_w
+    stair = 0.0
+    for ld in loads:
+        if not len(ld.block_w):
+            continue
+        rest = np.ones(inst.n_tasks, dtype=bool)
+        rest[ld.tasks] = False
+        others = float(low[rest].sum()) + const
+        ready = np.sort(td.ready[inst.agents_of_skill[ld.skill]])
+        for q_s in _first_queues(inst, ld.skill, td, es):
+            alpha = q_s.availability(ready)
+            stair = max(stair, fluid_weighted_bound(ld.block_w, ld.block_p, alpha)
+                        + ld.block_const + others)
+    out["skill_stair"] = stair
     return out
+
+
+def fluid_weighted_bound(w: np.ndarray, p: np.ndarray, alpha: np.ndarray) -> float:
+    """A lower bound on min sum w_j C_j on machines available from the times ``alpha``.
+
+    The mean busy time M_j = S_j + p_j / 2 of a job done without a break satisfies, for every
+    set S of jobs, sum_{j in S} p_j M_j >= G(p(S)), where G(x) is the least integral of t over
+    x units of work done at the machines' available capacity (machine i from alpha_i on); G
+    is convex, so the constraints form a contra-polymatroid and Smith's order (largest w/p
+    first) gives the least sum of w_j M_j (Queyranne 1993; with all alpha = 0 this is the
+    Eastman-Even-Isaacs bound). C_j = M_j + p_j / 2.
+    """
+    alpha = np.sort(np.asarray(alpha, dtype=float))
+    if not len(w) or not len(alpha):
+        return 0.0
+    order = np.argsort(-(w / np.maximum(p, 1e-12)), kind="stable")
+    done, g_prev, total = 0.0, 0.0, 0.0
+    for j in order.tolist():
+        done += float(p[j])
+        tau, g = _fill(done, alpha)
+        if p[j] <= 1e-12:
+            total += float(w[j]) * tau
+        else:
+            total += float(w[j]) * ((g - g_prev) / float(p[j]) + float(p[j]) / 2)
+        g_prev = g
+    return total
+
+
+def _fill(x: float, alpha: np.ndarray) -> tuple[float, float]:
+    """(tau, G): the time by which machines available from the sorted ``alpha`` can have done
+    x units of work, and the integral of t over that work done as early as possible."""
+    k = 1
+    while True:
+        tau = (x + float(alpha[:k].sum())) / k
+        if k == len(alpha) or tau <= alpha[k]:
+            break
+        k += 1
+    return tau, float(((tau * tau - alpha[:k] ** 2) / 2).sum())
 
 
 def lower_bound(inst: Instance, objective: str) -> float:

@@ -72,3 +72,55 @@ def test_flow_rows_keep_the_csum_optimum(seed: int, flow: bool) -> None:
         return
     assert r.status == "optimal" and abs(r.value - ref.value) <= 1e-6 * max(1.0, ref.value)
     assert r.meta["flow_rows"] == flow
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 100_000), st.sampled_from(["cmax", "csum"]),
+       st.sampled_from([(2, 2, 1, 1), (3, 2, 1, 1), (2, 1, 1, 1)]))
+def test_queue_bounds_on_small_data_center_instances(seed: int, objective: str, ag) -> None:
+    """Data-center instances where the first loads queue on fewer workstations than robots
+    (the ``skill_stair`` bounds): every named bound is at most the enumerated optimum."""
+    from matap.datacenter import generate
+
+    inst = generate(3 + seed % 2, agents=dict(zip(("DR", "HW", "WR", "WS"), ag, strict=True)),
+                    seed=seed)
+    ref = enum.solve(inst, objective)
+    parts = bounds.cmax_bounds(inst) if objective == "cmax" else bounds.csum_bounds(inst)
+    for name, b in parts.items():
+        assert b <= ref.value + 1e-6 * max(1.0, ref.value), (name, b, ref.value)
+
+
+def _brute_weighted(w, p, alpha) -> float:
+    """min sum w_j C_j on machines available from alpha (exhaustive: every assignment of the
+    jobs to machines, each machine in Smith's order, which is optimal for a fixed assignment)."""
+    import itertools
+
+    import numpy as np
+
+    best = np.inf
+    for assign in itertools.product(range(len(alpha)), repeat=len(w)):
+        tot = 0.0
+        for i, a in enumerate(alpha):
+            jobs = sorted((j for j in range(len(w)) if assign[j] == i), key=lambda j: -w[j] / p[j])
+            t = a
+            for j in jobs:
+                t += p[j]
+                tot += w[j] * t
+        best = min(best, tot)
+    return best
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(1, 4), st.floats(0.5, 9.0)), min_size=1, max_size=5),
+       st.lists(st.floats(0.0, 8.0), min_size=1, max_size=3))
+def test_fluid_weighted_bound_is_below_brute_force(jobs, alpha) -> None:
+    import numpy as np
+
+    w = np.array([float(a) for a, _ in jobs])
+    p = np.array([b for _, b in jobs])
+    al = np.array(alpha)
+    lb = bounds.fluid_weighted_bound(w, p, al)
+    assert lb <= _brute_weighted(w, p, al) + 1e-7
+    zero = np.zeros(len(al))  # all machines from 0: the Eastman-Even-Isaacs bound
+    assert abs(bounds.fluid_weighted_bound(w, p, zero)
+               - bounds.weighted_parallel_bound(w, p, len(al))) <= 1e-7 * max(1.0, lb)
