@@ -233,10 +233,12 @@ def _today() -> str:
 
 
 def improve_instance(set_dir: Path, name: str, objective: str, methods: Sequence[str],
-                     time_limit: float | None, seed: int, rows: dict, runs: list[Run]) -> None:
+                     time_limit: float | None, seed: int, rows: dict, runs: list[Run],
+                     from_best: bool = False) -> None:
     """Run ``methods`` on one instance; update ``rows[(name, objective)]`` and the plan file
     when the evaluator confirms a lower value, and the bound when a method proves a higher
-    one (or the combinatorial bound is higher)."""
+    one (or the combinatorial bound is higher). ``from_best``: a method that takes a ``hint``
+    starts from the stored best plan."""
     from matap import methods as registry
     from matap.formulations import bounds
     from matap.jsonio import write_json
@@ -252,8 +254,11 @@ def improve_instance(set_dir: Path, name: str, objective: str, methods: Sequence
     for m in methods:
         if row is not None and row.status == "proven":
             break
+        opts = {}
+        if from_best and row is not None and "hint" in registry.method(m).options:
+            opts["hint"] = Plan.load(plan_path(set_dir, name, objective), inst)
         t0 = time.perf_counter()
-        res = registry.solve(m, inst, objective, time_limit=time_limit, seed=seed)
+        res = registry.solve(m, inst, objective, time_limit=time_limit, seed=seed, **opts)
         dt = time.perf_counter() - t0
         runs.append(Run(set_dir.name, name, m, objective, res.value, res.bound, res.status, dt))
         if res.plan is None:
@@ -285,7 +290,7 @@ def improve_instance(set_dir: Path, name: str, objective: str, methods: Sequence
 def improve_set(set_dir: Path, methods: Sequence[str], objectives: Sequence[str],
                 time_limit: float | None, seed: int = 0, limit: int | None = None,
                 progress: bool = True, runs: list[Run] | None = None,
-                store: ResultStore | None = None) -> list[Run]:
+                store: ResultStore | None = None, from_best: bool = False) -> list[Run]:
     """Verify the set, then try to improve every (instance, objective); ``bks.csv`` is
     rewritten after each instance (an interrupted run keeps what it confirmed), and the
     instance's runs are committed to ``store`` (``results.csv``) when one is given."""
@@ -301,7 +306,7 @@ def improve_set(set_dir: Path, methods: Sequence[str], objectives: Sequence[str]
                    file=sys.stderr)
     for n, o in jobs:
         done = len(runs)
-        improve_instance(set_dir, n, o, methods, time_limit, seed, rows, runs)
+        improve_instance(set_dir, n, o, methods, time_limit, seed, rows, runs, from_best)
         write_bks(set_dir / "bks.csv", rows.values())
         for r in runs[done:] if store is not None else ():
             store.add(run_row(r))
@@ -440,7 +445,8 @@ def run(args) -> int:
         f" {k} {v if v != '' else chr(34) * 2}" for k, v in (
             ("--instances", args.instances), ("--methods", args.methods),
             ("--objective", args.objective), ("--time-limit", args.time_limit),
-            ("--limit-instances", args.limit_instances)) if v is not None)
+            ("--limit-instances", args.limit_instances)) if v is not None) + (
+        " --from-best" if getattr(args, "from_best", False) else "")
     # the report covers the whole library version the sets belong to (a run on one set keeps
     # the others' rows in the tables)
     shown = set_dirs(path.parent) if (path / "instances").is_dir() else dirs
@@ -449,7 +455,7 @@ def run(args) -> int:
         for d in dirs:
             improve_set(d, methods, objectives, args.time_limit, seed=args.seed,
                         limit=args.limit_instances, progress=not args.no_progress, runs=runs,
-                        store=store)
+                        store=store, from_best=getattr(args, "from_best", False))
         p = write_report(out, shown, stored_runs(store), cmd)
     print(f"bks: {len(runs)} runs over {len(dirs)} sets; report {p}")
     return 0

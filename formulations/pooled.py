@@ -29,6 +29,7 @@ optimum can only fall).
 from __future__ import annotations
 
 import time
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -60,10 +61,11 @@ class PooledModel:
 
 
 def build(inst: Instance, objective: str, *, ub: float | None = None, circuit: bool = True,
-          max_circuit_blocks: int = 150) -> PooledModel:
+          max_circuit_blocks: int = 150, skills: Collection[int] | None = None) -> PooledModel:
     """The pooled model of ``inst`` (module docstring). ``ub``: the objective of a known plan
     (or any value at least the optimum), used only to narrow the time windows; circuits on the
-    skills with a positive entry cost and at most ``max_circuit_blocks`` blocks."""
+    skills with a positive entry cost and at most ``max_circuit_blocks`` blocks. ``skills``:
+    pool only these (the others keep their chain links only; still a relaxation, no plan)."""
     from ortools.sat.python import cp_model
 
     from .cpsat import choose_scale, scaled_data
@@ -100,7 +102,7 @@ def build(inst: Instance, objective: str, *, ub: float | None = None, circuit: b
             u = int(inst.pred[s, v])
             m.Add(y[v] >= z[u] + int(min(td.trans[a][u, v] for a in ags)))
         blks = blocks(inst, s)
-        if not blks:
+        if not blks or (skills is not None and s not in skills):
             continue
         all_blocks[s] = blks
         heads = [b[0] for b in blks]
@@ -254,26 +256,42 @@ def read_plan(pm: PooledModel, solver, inst: Instance) -> Plan | None:
 
 def relaxation_bound(inst: Instance, objective: str, *, time_limit: float = 5.0, workers: int = 1,
                      seed: int = 0, ub: float | None = None, plan: Plan | None = None,
-                     circuit: bool = True) -> tuple[float | None, str, dict]:
+                     circuit: bool = True, skills: Collection[int] | None = None,
+                     cap: float | None = None) -> tuple[float | None, str, dict]:
     """(bound, status, meta): CP-SAT's proven lower bound of the pooled relaxation within
     ``time_limit`` seconds (None when it proved nothing); ``status`` is ``optimal`` when the
     relaxation was solved, else ``bound``. ``plan`` (a feasible plan) hints the search; ``ub``
-    narrows the windows (at least the optimum: a plan's value)."""
+    narrows the windows (at least the optimum: a plan's value); ``skills`` as in :func:`build`.
+    ``meta["relaxed_value"]``: the best relaxed solution found (no relaxation bound of this
+    model can exceed it). ``cap``: search only solutions of value at most ``cap`` (a probe);
+    when CP-SAT proves there is none, the bound is the next value above ``cap`` (status
+    ``above_cap``); a solution found (``relaxed_value``) shows the relaxation cannot prove
+    more than its value."""
     from ortools.sat.python import cp_model
 
     t0 = time.perf_counter()
     if inst.n_tasks == 0:
         return None, "bound", {}
-    pm = build(inst, objective, ub=ub, circuit=circuit)
+    pm = build(inst, objective, ub=ub, circuit=circuit, skills=skills)
     if plan is not None:
         add_hint(pm, inst, plan)
+    off = pm.const if objective == "csum" else 0.0
+    cap_s = None
+    if cap is not None:
+        cap_s = int(np.floor(float(cap) * pm.scale - off + 1e-9))
+        pm.model.Add(pm.obj <= cap_s)
     solver = _solver(time_limit - (time.perf_counter() - t0), workers, seed)
     st = solver.Solve(pm.model)
     meta = dict(pm.info, cp_status=solver.StatusName(st))
+    if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        meta["relaxed_value"] = (solver.ObjectiveValue()
+                                 + (pm.const if objective == "csum" else 0.0)) / pm.scale
     if st == cp_model.OPTIMAL:
         b, status = float(solver.ObjectiveValue()), "optimal"
     elif st in (cp_model.FEASIBLE, cp_model.UNKNOWN):
         b, status = float(solver.BestObjectiveBound()), "bound"
+    elif st == cp_model.INFEASIBLE and cap_s is not None:
+        return (cap_s + 1 + off) / pm.scale, "above_cap", meta
     else:  # infeasible within ub: ub was below the optimum; no claim
         return None, "bound", meta
     if not np.isfinite(b):
@@ -324,3 +342,55 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     bound = min(lb, value)
     status = "optimal" if abs(value - bound) <= 1e-9 * max(1.0, value) else "feasible"
     return Result("pooled", objective, plan, value, bound, status, time.perf_counter() - t0, meta)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m matap.formulations.pooled SET_DIR``: per instance of a matap-lib set, the best
+    known value, the combinatorial bound, the pooled relaxation's proven bound and its best
+    relaxed solution (the relaxation's optimum lies between those two), hinted with the stored
+    best plan."""
+    import argparse
+    import csv
+    import sys
+    from pathlib import Path
+
+    from . import bounds
+
+    ap = argparse.ArgumentParser(prog="python -m matap.formulations.pooled",
+                                 description=main.__doc__.split("\n")[0])
+    ap.add_argument("set_dir")
+    ap.add_argument("--objective", default="cmax")
+    ap.add_argument("--time-limit", type=float, default=10.0)
+    ap.add_argument("--skills", default=None, help="comma-separated skill names to pool "
+                                                   "(default: all)")
+    ap.add_argument("--limit-instances", type=int, default=None)
+    ap.add_argument("--cap", type=float, default=None,
+                    help="probe: only relaxed solutions of value at most CAP times the best known")
+    ap.add_argument("--no-hint", action="store_true", help="do not hint the stored plan")
+    a = ap.parse_args(argv)
+    d = Path(a.set_dir)
+    rows = {(r["instance"], r["objective"]): r for r in csv.DictReader(open(d / "bks.csv"))}
+    names = sorted(p.name[: -len(".json.gz")] for p in (d / "instances").glob("*.json.gz"))
+    w = csv.writer(sys.stdout, lineterminator="\n")
+    w.writerow(["instance", "objective", "best_known", "combinatorial", "pooled_bound",
+                "pooled_status", "relaxed_value", "skills", "time_s"])
+    for name in names[: a.limit_instances]:
+        inst = Instance.load(d / "instances" / f"{name}.json.gz")
+        sk = None if a.skills is None else [inst.skills.index(x) for x in a.skills.split(",")]
+        row = rows[name, a.objective]
+        plan = Plan.load(d / "plans" / f"{name}.{a.objective}.json", inst)
+        t0 = time.perf_counter()
+        v = float(row["value"])
+        b, status, meta = relaxation_bound(inst, a.objective, time_limit=a.time_limit, ub=v,
+                                           plan=None if a.no_hint else plan, skills=sk,
+                                           cap=None if a.cap is None else a.cap * v)
+        w.writerow([name, a.objective, row["value"], f"{bounds.lower_bound(inst, a.objective):.2f}",
+                    "" if b is None else f"{b:.2f}", status,
+                    f"{meta['relaxed_value']:.2f}" if "relaxed_value" in meta else "",
+                    a.skills or "all", f"{time.perf_counter() - t0:.1f}"])
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -51,6 +51,26 @@ def test_stopped_relaxation_bound_and_ub_windows_stay_valid(seed: int, objective
             assert b <= ref.value + _tol(ref.value)
 
 
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 100_000), st.sampled_from(["cmax", "csum"]),
+       st.sampled_from([0.5, 0.9, 1.0, 1.2]))
+def test_probe_below_a_cap(seed: int, objective: str, frac: float) -> None:
+    """A probe (only relaxed solutions up to ``cap``): a proof that there is none gives a bound
+    at most the optimum; a relaxed solution found is never above the cap."""
+    inst = _inst(seed, n_tasks=(2, 6), group_size=3, integer=bool(seed % 2))
+    ref = enum.solve(inst, objective)
+    if ref.value is None:
+        return
+    cap = frac * ref.value
+    b, status, meta = pooled.relaxation_bound(inst, objective, time_limit=2.0, cap=cap)
+    if b is not None:
+        assert b <= ref.value + _tol(ref.value), (b, ref.value, status)
+    if status == "above_cap":
+        assert b > cap - _tol(cap)
+    if "relaxed_value" in meta:
+        assert meta["relaxed_value"] <= cap + _tol(cap)
+
+
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 100_000), st.sampled_from(["cmax", "csum"]))
 def test_pooled_method_plans_are_feasible_and_never_below_the_optimum(seed: int,

@@ -31,6 +31,9 @@ def add_arguments(p) -> None:
                    help="where preset instances are generated (default out/instances)")
     p.add_argument("--redo", default=None,
                    help="comma-separated methods whose stored rows are dropped and run again")
+    p.add_argument("--from-best", action="store_true",
+                   help="bks only: the methods that take a hint (cpsat, lns, pooled, mip) start "
+                        "from the stored best plan")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-gantt", action="store_true", help="no Gantt chart in the report")
 
