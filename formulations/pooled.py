@@ -300,9 +300,17 @@ def relaxation_bound(inst: Instance, objective: str, *, time_limit: float = 5.0,
 
 
 def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
-          workers: int = 1, hint: str | Plan | None = None) -> Result:
-    """The pooled model as a method: its best solution read back as a plan (scored by the
-    evaluator) and the relaxation's proven bound (combined with :mod:`.bounds`)."""
+          workers: int = 1, hint: str | Plan | None = None, step: float = 0.02) -> Result:
+    """The pooled model as a method (plans scored by the evaluator; the bound is the best of
+    :mod:`.bounds` and the relaxation's proofs).
+
+    First CP-SAT minimises the model from the start plan (``hint``: a method's name or a plan;
+    default the best fast method) for a sixth of the time; it often proves small instances.
+    Then it probes: find a solution at least ``step`` (a fraction) below the incumbent within
+    a third of the time; a solution read back as a better plan becomes the incumbent, a proof
+    that there is none raises the bound to the cap, and a time-out or a proof halves the step.
+    ``time_limit`` (default 10 s) covers the whole call.
+    """
     from ortools.sat.python import cp_model
 
     from . import bounds
@@ -317,28 +325,54 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     limit = 10.0 if time_limit is None else float(time_limit)
     p0, v0, src = start_plan(inst, objective, hint, time_limit=hint_time(limit), seed=seed,
                              use_enum=False, enum_time=0.5)
-    pm = build(inst, objective, ub=v0)
-    add_hint(pm, inst, p0)
-    solver = _solver(limit - (time.perf_counter() - t0), workers, seed)
-    st = solver.Solve(pm.model)
     plan, value = p0, v0
-    meta = dict(pm.info, cp_status=solver.StatusName(st), hint=src)
-    if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        p = read_plan(pm, solver, inst)
-        if p is not None:
-            sch = evaluate(inst, p)
-            if sch.feasible and float(sch.objective(objective)) < value - 1e-9:
-                plan, value = p, float(sch.objective(objective))
-                meta["plan_from"] = "pooled"
     lb = bounds.lower_bound(inst, objective)
-    if st == cp_model.OPTIMAL:
-        rb = float(solver.ObjectiveValue())
-    elif st == cp_model.FEASIBLE:
-        rb = float(solver.BestObjectiveBound())
-    else:
-        rb = float("-inf")
-    if np.isfinite(rb):
-        lb = max(lb, (rb + (pm.const if objective == "csum" else 0.0)) / pm.scale)
+    meta: dict[str, Any] = {"hint": src, "improved": 0, "probes": 0}
+
+    def left() -> float:
+        return limit - (time.perf_counter() - t0)
+
+    def take(pm: PooledModel, solver) -> bool:
+        nonlocal plan, value
+        p = read_plan(pm, solver, inst)
+        if p is None:
+            return False
+        sch = evaluate(inst, p)
+        if sch.feasible and float(sch.objective(objective)) < value - 1e-9:
+            plan, value = p, float(sch.objective(objective))
+            meta["improved"] += 1
+            return True
+        return False
+
+    pm = build(inst, objective, ub=value)
+    meta.update(pm.info)
+    off = pm.const if objective == "csum" else 0.0
+    add_hint(pm, inst, plan)
+    solver = _solver(max(0.05, left() / 6), workers, seed)
+    st = solver.Solve(pm.model)
+    meta["cp_status"] = solver.StatusName(st)
+    if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        take(pm, solver)
+        rb = solver.ObjectiveValue() if st == cp_model.OPTIMAL else solver.BestObjectiveBound()
+        if np.isfinite(rb):
+            lb = max(lb, (float(rb) + off) / pm.scale)
+    frac = float(step)
+    while st != cp_model.OPTIMAL and left() > 0.5 and value - lb > 1e-9 * max(1.0, value):
+        cap = max(lb, value * (1 - frac))
+        pm = build(inst, objective, ub=value)
+        cap_s = int(np.floor(cap * pm.scale - off + 1e-9))
+        pm.model.Add(pm.obj <= cap_s)
+        solver = _solver(max(0.05, min(left(), max(2.0, limit / 3))), workers,
+                         seed + meta["probes"])
+        pst = solver.Solve(pm.model)
+        meta["probes"] += 1
+        if pst in (cp_model.OPTIMAL, cp_model.FEASIBLE) and take(pm, solver):
+            continue
+        if pst == cp_model.INFEASIBLE:
+            lb = max(lb, (cap_s + 1 + off) / pm.scale)
+        frac /= 2
+        if value * frac < 1.0 / pm.scale:
+            break
     bound = min(lb, value)
     status = "optimal" if abs(value - bound) <= 1e-9 * max(1.0, value) else "feasible"
     return Result("pooled", objective, plan, value, bound, status, time.perf_counter() - t0, meta)
