@@ -46,6 +46,32 @@ def test_improve_keeps_only_confirmed_values_and_proven_bounds(libset: Path) -> 
     bks.verify_set(libset)
 
 
+def test_from_best_starts_hinted_methods_from_the_stored_plan(libset: Path, monkeypatch) -> None:
+    """``from_best``: a method declaring ``hint`` gets the stored best plan (a Plan of this
+    instance); the pooled relaxation's proven bound is accepted, never above the optimum."""
+    from matap import methods as registry
+
+    bks.build(libset.parent, [bks.SetSpec("four", bks._ag(2, 2, 1, 1), ((4, 0), (4, 1)))])
+    libset = libset.parent / "four"  # four tickets: fcfs is not proven by the bounds
+    bks.improve_set(libset, ["fcfs"], ["cmax"], None, progress=False)
+    assert any(r.status == "open" for r in _rows(libset).values())
+    seen = []
+    real = registry.solve
+
+    def spy(name, inst, objective, **kw):
+        seen.append(kw.get("hint"))
+        return real(name, inst, objective, **kw)
+
+    monkeypatch.setattr(registry, "solve", spy)
+    bks.improve_set(libset, ["pooled"], ["cmax"], 10, progress=False, from_best=True)
+    assert seen and all(isinstance(h, Plan) for h in seen)
+    for (name, obj), r in _rows(libset).items():
+        inst = Instance.load(bks.instance_path(libset, name))
+        opt = enum.solve(inst, obj)
+        assert r.value >= opt.value - 1e-9 and r.bound <= opt.value + 1e-9
+    bks.verify_set(libset)
+
+
 def test_a_worse_method_changes_nothing(libset: Path) -> None:
     bks.improve_set(libset, ["cpsat"], ["csum"], 30, progress=False)
     before = (libset / "bks.csv").read_text()
