@@ -23,7 +23,9 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
 
     The backbone is re-run every ``reencode`` steps (default: the model's configuration); the
     decoder always sees the current features. Masks come from the env, so every row ends with a
-    feasible plan (safe mode). Sampling divides the logits by ``temperature``.
+    feasible plan (safe mode). Sampling divides the logits by ``temperature``. The agent-task
+    features are built in full only for a backbone pass; the decoder reads the chosen task's
+    column (:meth:`matap.learned.features.Obs.at_column`: the same values).
 
     Reproducibility: every random number a row uses (its node ids at every backbone pass, its
     sampled tasks and agents: Gumbel arg max) comes from :mod:`.rng`, keyed by (``seed``, the
