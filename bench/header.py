@@ -104,10 +104,10 @@ def machine_line() -> str:
 
 
 def report_header(title: str, command: str | None = None, *, argv: Sequence[str] | None = None,
-                  note: str = "") -> list[str]:
+                  note: str = "", machine: str | None = None) -> list[str]:
     """The first lines of a markdown report: title, "Produced by" with the command in a code
     block, the study's ``note`` (how its rows came, e.g. from several sittings) when given, the
-    machine line."""
+    machine line (``machine``: one stored when the figures were measured; default: now)."""
     cmd = command if command is not None else command_line(argv)
     return [f"# {title}", "", "Produced by:", "", "```", cmd, "```", "",
-            *([note, ""] if note else []), machine_line(), ""]
+            *([note, ""] if note else []), machine or machine_line(), ""]

@@ -218,7 +218,12 @@ def main(argv: list[str] | None = None) -> int:
                          "tree (CPU time, identical plans)")
     ap.add_argument("--ab-reps", type=int, default=3)
     ap.add_argument("--out", default=str(REPORT))
+    ap.add_argument("--report-from", metavar="JSON", default=None,
+                    help="rewrite the report from a stored run (its .json) without measuring")
     args = ap.parse_args(argv)
+    if args.report_from:
+        write_report(json.loads(Path(args.report_from).read_text()), Path(args.out))
+        return 0
     import torch
 
     torch.set_num_threads(1)
@@ -252,13 +257,17 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def write_report(res: dict, path: Path) -> None:
+    from matap.bench.header import report_header
+
     def load(x):
         return "n/a" if not x else f"{x[0]:.1f}"
 
-    L = ["# Learned policy: time through `matap bench` and scaling", "",
-         f"Produced by `{res['command']}` (protocol: its docstring). {res['machine']} "
-         f"1 torch thread; 1-minute load average {load(res['load_start'])} at the start, "
-         f"{load(res['load_end'])} at the end.", "",
+    L = [*report_header("Learned policy: time through `matap bench` and scaling", res["command"],
+                        machine=res["machine"],
+                        note=f"Protocol: the module's docstring. 1 torch thread; 1-minute load "
+                             f"average {load(res['load_start'])} at the start, "
+                             f"{load(res['load_end'])} at the end (the machine line below is "
+                             f"the end's)."),
          "## `matap bench` runner, 40 tickets, 8/8/3/2 agents (policy jobs batched)", "",
          "CPU time = the process's CPU seconds (1 thread): what the run costs on one free core; "
          "wall time = what it took on the shared machine. The targets are read on both.", "",
