@@ -445,7 +445,8 @@ def run(args) -> int:
         f" {k} {v if v != '' else chr(34) * 2}" for k, v in (
             ("--instances", args.instances), ("--methods", args.methods),
             ("--objective", args.objective), ("--time-limit", args.time_limit),
-            ("--limit-instances", args.limit_instances)) if v is not None) + (
+            ("--limit-instances", args.limit_instances),
+            ("--seed", args.seed or None)) if v is not None) + (
         " --from-best" if getattr(args, "from_best", False) else "")
     # the report covers the whole library version the sets belong to (a run on one set keeps
     # the others' rows in the tables)
