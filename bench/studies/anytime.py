@@ -271,9 +271,9 @@ def write_report(rows: Sequence[dict[str, str]], out: Path, *, command: str, not
         f"Each method ran once per instance and objective with a {limit:g} s limit, one run at a "
         f"time, in one process{'' if niceness is None else f' at niceness {niceness}'}; CP-SAT "
         f"(`cpsat` and the repairs of `lns`) with "
-        f"{workers} worker{'s' if workers != 1 else ''}. The machine has 2 cores shared with a "
-        "long benchmark and other developers' work (see the load above), so every time is "
-        "pessimistic and a run on an idle machine would reach each value earlier.",
+        f"{workers} worker{'s' if workers != 1 else ''}. The machine line above gives the load "
+        "when the report was written; where the machine was shared, every time is pessimistic "
+        "and a run on an idle machine would reach each value earlier.",
         "",
         "Value = the evaluator's objective of the best plan found so far; bound = the best lower "
         "bound known so far (`cpsat`: CP-SAT's bound, never below its static bound; `lns`: the "
