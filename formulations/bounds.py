@@ -24,7 +24,11 @@ C_sum (:func:`csum_bounds`):
   agent, shortest-first on m agents, a block (chain) version with Smith's rule), the other tasks
   counted at their earliest completions;
 * ``skill_weighted``: the tasks following a task of s along the links anchored to it (weights),
-  Smith's rule on the m agents.
+  Smith's rule on the m agents;
+* ``skill_stair``: the block bound on machines available from the queue of the first blocks
+  on a skill with fewer agents (:func:`fluid_weighted_bound`);
+* ``skill_pair``: for a skill with two agents, the block relaxation solved exactly
+  (:func:`two_agent_block_bound`, machines available as in ``skill_stair``).
 """
 
 from __future__ import annotations
@@ -297,7 +301,69 @@ def csum_bounds(inst: Instance) -> dict[str, float]:
             stair = max(stair, fluid_weighted_bound(ld.block_w, ld.block_p, alpha)
                         + ld.block_const + others)
     out["skill_stair"] = stair
+    pair = 0.0
+    for ld in loads:
+        if ld.n_agents != 2 or not len(ld.block_w):
+            continue
+        rest = np.ones(inst.n_tasks, dtype=bool)
+        rest[ld.tasks] = False
+        others = float(low[rest].sum()) + const
+        ready = np.sort(td.ready[inst.agents_of_skill[ld.skill]])
+        alphas = [ready] + [q_s.availability(ready)
+                            for q_s in _first_queues(inst, ld.skill, td, es)]
+        alpha = np.max(np.vstack(alphas), axis=0)
+        pair = max(pair, two_agent_block_bound(ld.block_w, ld.block_p, alpha)
+                   + ld.block_const + others)
+    out["skill_pair"] = max(stair, pair)
     return out
+
+
+PAIR_MAX_STEPS = 20_000  # grid points of the two-agent block bound's load axis
+
+
+def two_agent_block_bound(w: np.ndarray, p: np.ndarray, alpha: np.ndarray,
+                          max_steps: int = PAIR_MAX_STEPS) -> float:
+    """A lower bound on min sum w_j C_j over jobs (weights ``w``, lengths ``p``) on two
+    machines available from the times ``alpha``: the optimum of P2 || sum w_j C_j with those
+    availabilities, solved exactly on lengths rounded down to a grid.
+
+    For a fixed split of the jobs, Smith's order (largest w/p first) is optimal on each
+    machine, so a dynamic programme over the jobs in Smith's order with the load of the first
+    machine as its state is exact (Rothkopf 1966). The lengths are rounded down to a grid of
+    at most ``max_steps`` steps over the total (exact when every length is on the grid):
+    shorter jobs never cost more, so the result stays a lower bound. Never below the
+    contra-polymatroid bound :func:`fluid_weighted_bound` computed on the same rounded data.
+    """
+    w = np.asarray(w, dtype=float)
+    p = np.asarray(p, dtype=float)
+    alpha = np.sort(np.asarray(alpha, dtype=float))
+    if not len(w):
+        return 0.0
+    total = float(p.sum())
+    grid = max(total / max_steps, 1e-3) if total > 0 else 1.0
+    k = np.floor(p / grid + 1e-9).astype(np.int64)
+    # exact grid for data with at most 2 decimals and small totals
+    if total <= max_steps * 0.01 and np.all(np.abs(p * 100 - np.round(p * 100)) <= 1e-6):
+        grid = 0.01
+        k = np.round(p * 100).astype(np.int64)
+    pg = k * grid
+    order = np.argsort(-(w / np.maximum(p, 1e-12)), kind="stable")
+    n_steps = int(k.sum())
+    t = np.arange(n_steps + 1) * grid
+    f = np.full(n_steps + 1, np.inf)
+    f[0] = 0.0
+    done = 0.0
+    for j in order.tolist():
+        kj, wj, pj = int(k[j]), float(w[j]), float(pg[j])
+        on2 = f + wj * (alpha[1] + (done - t) + pj)  # first machine's load stays t
+        on1 = f + wj * (alpha[0] + t + pj)  # first machine's load becomes t + p_j
+        if kj:
+            on2[kj:] = np.minimum(on2[kj:], on1[:-kj])
+        else:
+            on2 = np.minimum(on2, on1)
+        f = on2
+        done += pj
+    return float(f.min())
 
 
 def fluid_weighted_bound(w: np.ndarray, p: np.ndarray, alpha: np.ndarray) -> float:

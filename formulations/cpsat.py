@@ -101,12 +101,17 @@ class CpModel:
 def build(inst: Instance, objective: str, *, hint: Plan | None = None,
           ub_plan: Plan | None = None, symmetry: bool = True, no_overlap: bool = True,
           cumulative: bool = True, max_digits: int = 3,
-          arcs: C.ArcStructure | None = None, flow: bool | None = None) -> CpModel:
+          arcs: C.ArcStructure | None = None, flow: bool | None = None,
+          lower_bound: float | None = None) -> CpModel:
     """Build the CP-SAT model; ``ub_plan`` bounds the windows (every plan at least as good
     stays a solution), ``hint`` is given to the solver as a starting solution. ``arcs``
     replaces the instance's arc structure (``lns`` passes a restricted one: the model then
     ranges over the plans using only those arcs). ``flow`` adds the flow rows of
     :func:`_flow_rows` (default: for csum up to :data:`FLOW_MAX_ARCS` arcs).
+    ``lower_bound``: a proven lower bound on the objective (true data, e.g.
+    :func:`matap.formulations.bounds.lower_bound`), stated as ``objective >= bound``; used only
+    when the integer scaling is exact (on rounded-down data a bound of the true data need not
+    hold) and recorded as ``info["lower_bound_scaled"]``.
 
     Raises :class:`matap.mdp.InfeasibleInstance` when the arc structure leaves some task with
     no agent able to reach it.
@@ -281,8 +286,14 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
         else:
             lb_cmax = max(lb_cmax, C.ceil_tol(ld.cmax_bound()))
     const = ti.const(objective)
+    lb_given = 0
+    if lower_bound is not None and exact and math.isfinite(lower_bound):
+        # the scaled objective is scale x the true one: the bound scales exactly
+        lb_given = int(C.ceil_tol(float(lower_bound) * scale, 1e-7))
+        if ub is not None:
+            lb_given = min(lb_given, int(ub))
     if objective == "cmax":
-        lo = int(max(const, float((es + dur).max(initial=0.0)), lb_cmax))
+        lo = int(max(const, float((es + dur).max(initial=0.0)), lb_cmax, lb_given))
         hi = int(max(lo, cap.max(initial=0.0), const))
         if ub is not None:
             hi = int(max(lo, min(hi, ub)))
@@ -303,11 +314,14 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
         m.Minimize(obj)
     else:
         obj = sum(start) + int(dur.sum()) + int(const)
+        if lb_given:
+            m.Add(obj >= lb_given)
         m.Minimize(obj)
     cpm = CpModel(m, xs, start, obj, scale, exact, const, flows,
                   {"scale": scale, "exact_scaling": exact, "arcs": int(sum(len(x) for x in xs)),
                    "time_rows": n_time, "zero_arcs": n_zero, "symmetry_rows": n_sym,
-                   "upper_bound_scaled": ub, "flow_rows": bool(flow and objective == "csum")})
+                   "upper_bound_scaled": ub, "flow_rows": bool(flow and objective == "csum"),
+                   "lower_bound_scaled": lb_given or None})
     lb_static = float((es + dur).sum()) + const
     if objective == "csum":
         for ld in loads:
@@ -315,6 +329,7 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
             rest[ld.tasks] = False
             lb_static = max(lb_static, C.ceil_tol(ld.csum_bound())
                             + float((es[rest] + dur[rest]).sum()) + const)
+        lb_static = max(lb_static, float(lb_given))
     else:
         lb_static = float(lo)
     cpm.info["static_bound_scaled"] = lb_static
@@ -469,7 +484,8 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
           workers: int | None = None, precheck: bool = True, symmetry: bool = True,
           no_overlap: bool = True, cumulative: bool = True, use_enum_hint: bool | None = None,
           max_digits: int = 3, presolve: bool | None = None, log: bool = False,
-          hint: str | Plan | None = None, flow: bool | None = None, trace: bool = False) -> Result:
+          hint: str | Plan | None = None, flow: bool | None = None, trace: bool = False,
+          params: dict[str, Any] | None = None, bounds: bool = True) -> Result:
     """Solve with CP-SAT.
 
     Options: ``workers`` (threads, default: the machine's cores), ``precheck`` (run the exact
@@ -485,6 +501,9 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     rows (:func:`_flow_rows`; default on up to :data:`FLOW_MAX_ARCS` arcs). ``trace``: record
     the start plan, every solution and bound improvement of the search (a solution callback and
     CP-SAT's best-bound callback) as ``meta["trace"]`` (:mod:`matap.anytime`); it changes no plan.
+    ``bounds``: state the combinatorial lower bound (:func:`matap.formulations.bounds.lower_bound`)
+    as ``objective >= bound`` in the model (a redundant row: the bound holds for every plan).
+    ``params``: CP-SAT parameters to set (name: value, e.g. ``{"linearization_level": 2}``).
     """
     check_objective(objective)
     t0 = time.perf_counter()
@@ -503,9 +522,15 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
                                                 use_enum=use_enum_hint, enum_time=0.5)
         except InfeasibleInstance:
             return C.infeasible_result("cpsat", objective, t0, source="completability search")
+    lb = None
+    if bounds:
+        from .bounds import lower_bound
+
+        lb = lower_bound(inst, objective)
     try:
         cpm = build(inst, objective, hint=ub_plan, ub_plan=ub_plan, symmetry=symmetry,
-                    no_overlap=no_overlap, cumulative=cumulative, max_digits=max_digits, flow=flow)
+                    no_overlap=no_overlap, cumulative=cumulative, max_digits=max_digits, flow=flow,
+                    lower_bound=lb)
     except InfeasibleInstance as e:
         return C.infeasible_result("cpsat", objective, t0, source=f"model structure: {e}")
     solver = cp_model.CpSolver()
@@ -520,6 +545,15 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     if presolve is None:  # big models: presolve (probing) can eat the whole time limit
         presolve = cpm.info["arcs"] <= PRESOLVE_MAX_ARCS
     prm.cp_model_presolve = bool(presolve)
+    for k, v in (params or {}).items():
+        if not hasattr(prm, k):
+            from matap.errors import MatapInputError
+
+            raise MatapInputError(f"params: CP-SAT has no parameter {k!r}")
+        if isinstance(v, (list, tuple)):  # repeated fields (e.g. subsolvers)
+            getattr(prm, k).extend(v)
+        else:
+            setattr(prm, k, v)
     from matap.interrupts import cpsat_solve
 
     callback = None
