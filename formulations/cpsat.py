@@ -102,7 +102,7 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
           ub_plan: Plan | None = None, symmetry: bool = True, no_overlap: bool = True,
           cumulative: bool = True, max_digits: int = 3,
           arcs: C.ArcStructure | None = None, flow: bool | None = None,
-          lower_bound: float | None = None) -> CpModel:
+          lower_bound: float | None = None, lockstep: bool = True) -> CpModel:
     """Build the CP-SAT model; ``ub_plan`` bounds the windows (every plan at least as good
     stays a solution), ``hint`` is given to the solver as a starting solution. ``arcs``
     replaces the instance's arc structure (``lns`` passes a restricted one: the model then
@@ -111,7 +111,8 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
     ``lower_bound``: a proven lower bound on the objective (true data, e.g.
     :func:`matap.formulations.bounds.lower_bound`), stated as ``objective >= bound``; used only
     when the integer scaling is exact (on rounded-down data a bound of the true data need not
-    hold) and recorded as ``info["lower_bound_scaled"]``.
+    hold) and recorded as ``info["lower_bound_scaled"]``. ``lockstep``: agents that must serve
+    the same tasks in the same order take the same arcs (:func:`lockstep_pairs`).
 
     Raises :class:`matap.mdp.InfeasibleInstance` when the arc structure leaves some task with
     no agent able to reach it.
@@ -259,6 +260,7 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
 
                 m.Add(first_index(a) <= first_index(b))
                 n_sym += 1
+    n_tied = _tie_lockstep_agents(m, inst, xs) if lockstep else 0
     flows: list[dict[tuple[int, int], Any]] = [{} for _ in range(A)]
     n_arcs = sum(len(x) for x in xs)
     if flow is None:
@@ -321,7 +323,7 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
                   {"scale": scale, "exact_scaling": exact, "arcs": int(sum(len(x) for x in xs)),
                    "time_rows": n_time, "zero_arcs": n_zero, "symmetry_rows": n_sym,
                    "upper_bound_scaled": ub, "flow_rows": bool(flow and objective == "csum"),
-                   "lower_bound_scaled": lb_given or None})
+                   "lower_bound_scaled": lb_given or None, "lockstep_pairs": n_tied})
     lb_static = float((es + dur).sum()) + const
     if objective == "csum":
         for ld in loads:
@@ -337,6 +339,46 @@ def build(inst: Instance, objective: str, *, hint: Plan | None = None,
         _hint(cpm, inst, C.canonical_plan(inst, hint) if symmetry else hint, ti, pres, rank,
               objective, sizes)
     return cpm
+
+
+def lockstep_pairs(inst: Instance) -> list[tuple[int, int]]:
+    """Pairs (a, b) of agents that serve the same tasks in the same order in every plan.
+
+    a is the only agent of its skill s, b the only agent of its skill s', and exactly the
+    same tasks require s and s' (the data center's workstation pair WR, WS). Then a and b
+    both do all those tasks, and in the same order: at the first place where their orders
+    differ a's next task u waits for b, which does u only after its own next task v, and v
+    waits for a, which does v only after u (a circular wait, no schedule).
+    """
+    out = []
+    sole = [int(inst.agents_of_skill[s][0]) if len(inst.agents_of_skill[s]) == 1 else -1
+            for s in range(inst.n_skills)]
+    for s in range(inst.n_skills):
+        for s2 in range(s + 1, inst.n_skills):
+            if sole[s] < 0 or sole[s2] < 0:
+                continue
+            if np.array_equal(inst.required[:, s], inst.required[:, s2]):
+                out.append((sole[s], sole[s2]))
+    return out
+
+
+def _tie_lockstep_agents(m: cp_model.CpModel, inst: Instance, xs) -> int:
+    """x_a(u, v) = x_b(u, v) for every lockstep pair (arcs only one of them may take are
+    closed for the other too); the number of pairs tied."""
+    n = 0
+    for a, b in lockstep_pairs(inst):
+        if not xs[a] or not xs[b]:
+            continue
+        for key in set(xs[a]) | set(xs[b]):
+            la, lb = xs[a].get(key), xs[b].get(key)
+            if la is not None and lb is not None:
+                m.Add(la == lb)
+            elif la is not None:
+                m.Add(la == 0)
+            else:
+                m.Add(lb == 0)
+        n += 1
+    return n
 
 
 def _flow_rows(m: cp_model.CpModel, inst: Instance, ti: C.TimeData, dur: np.ndarray, start,
@@ -485,7 +527,8 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
           no_overlap: bool = True, cumulative: bool = True, use_enum_hint: bool | None = None,
           max_digits: int = 3, presolve: bool | None = None, log: bool = False,
           hint: str | Plan | None = None, flow: bool | None = None, trace: bool = False,
-          params: dict[str, Any] | None = None, bounds: bool = True) -> Result:
+          params: dict[str, Any] | None = None, bounds: bool = True,
+          lockstep: bool = True) -> Result:
     """Solve with CP-SAT.
 
     Options: ``workers`` (threads, default: the machine's cores), ``precheck`` (run the exact
@@ -503,6 +546,8 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     CP-SAT's best-bound callback) as ``meta["trace"]`` (:mod:`matap.anytime`); it changes no plan.
     ``bounds``: state the combinatorial lower bound (:func:`matap.formulations.bounds.lower_bound`)
     as ``objective >= bound`` in the model (a redundant row: the bound holds for every plan).
+    ``lockstep``: agents that serve the same tasks in the same order in every plan take the
+    same arcs (:func:`lockstep_pairs`; redundant, like ``symmetry``).
     ``params``: CP-SAT parameters to set (name: value, e.g. ``{"linearization_level": 2}``).
     """
     check_objective(objective)
@@ -530,7 +575,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     try:
         cpm = build(inst, objective, hint=ub_plan, ub_plan=ub_plan, symmetry=symmetry,
                     no_overlap=no_overlap, cumulative=cumulative, max_digits=max_digits, flow=flow,
-                    lower_bound=lb)
+                    lower_bound=lb, lockstep=lockstep)
     except InfeasibleInstance as e:
         return C.infeasible_result("cpsat", objective, t0, source=f"model structure: {e}")
     solver = cp_model.CpSolver()

@@ -120,3 +120,37 @@ def test_params_are_checked() -> None:
         cpsat.solve(inst, "cmax", workers=1, params={"no_such_parameter": 1})
     r = cpsat.solve(inst, "cmax", workers=1, params={"linearization_level": 2})
     assert r.status == enum.solve(inst, "cmax").status
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 100_000), st.sampled_from(["cmax", "csum"]), st.booleans())
+def test_lockstep_agents_keep_the_optimum(seed: int, objective: str, lockstep: bool) -> None:
+    """One WR and one WS serve the same tasks: tying their arcs leaves the enumerated optimum,
+    and every feasible plan found (enum's, the heuristics') has them in the same order."""
+    from matap import methods
+    from matap.datacenter import generate
+    from matap.plan import evaluate
+
+    inst = generate(2 + seed % 3, agents={"DR": 1 + seed % 2, "HW": 1, "WR": 1, "WS": 1},
+                    seed=seed)
+    pairs = cpsat.lockstep_pairs(inst)
+    assert pairs == [(inst.agent_ids.index("WR0"), inst.agent_ids.index("WS0"))]
+    ref = enum.solve(inst, objective)
+    r = cpsat.solve(inst, objective, workers=1, time_limit=60, lockstep=lockstep)
+    assert r.status == "optimal" and abs(r.value - ref.value) <= 1e-6 * max(1.0, ref.value)
+    assert r.meta["lockstep_pairs"] == (1 if lockstep else 0)
+    for plan in (ref.plan, r.plan, methods.solve("spt", inst, objective).plan):
+        assert evaluate(inst, plan).feasible
+        for a, b in pairs:
+            assert plan.sequences[a].tolist() == plan.sequences[b].tolist()
+
+
+def test_lockstep_needs_sole_agents_with_the_same_tasks() -> None:
+    from matap.datacenter import generate
+
+    assert cpsat.lockstep_pairs(generate(3, agents={"DR": 2, "HW": 2, "WR": 2, "WS": 1},
+                                         seed=1)) == []
+    inst = Instance.from_dict(random_instance_dict(5, n_tasks=(4, 6)))
+    for a, b in cpsat.lockstep_pairs(inst):
+        sa, sb = int(inst.agent_skill[a]), int(inst.agent_skill[b])
+        assert (inst.required[:, sa] == inst.required[:, sb]).all()

@@ -8,7 +8,9 @@ instances each method proved optimal, the median time to prove, and the gap
 Resumable: the rows are a :class:`~matap.bench.store.ResultStore` (``--csv``; each finished
 run is committed at once, a torn row of a killed run is dropped and run again), and a restart
 with the same arguments skips the rows already there; a row stored with another
-``--time-limit`` is refused (one line), never reused. One run per CSV at a time. A method that
+``--time-limit`` is refused (one line), never reused; ``--redo`` drops the stored rows of the
+requested sizes, seeds, methods and objectives and runs them again (after a change to a model),
+keeping the others. One run per CSV at a time. A method that
 proves no instance of two consecutive sizes (``--stop-after``) is not run on larger ones for
 that objective; the report says so.
 The report is rewritten after every row, so partial results are always complete as far as
@@ -219,6 +221,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="reports/exact-scaling.md")
     p.add_argument("--profile", default=PROFILE,
                    help="generator profile of the instances (default spec: the report's rows)")
+    p.add_argument("--redo", action="store_true",
+                   help="run the requested rows (sizes x seeds x methods x objectives) again: "
+                   "their stored rows are dropped first (e.g. after a change to a model)")
     p.add_argument("--note", default="", help="a line for the report header (e.g. how rows "
                    "beyond the stop rule were filled in)")
     a = p.parse_args(argv)
@@ -233,8 +238,15 @@ def main(argv: list[str] | None = None) -> int:
 
     from matap.bench.store import ResultStore, as_number
 
+    def requested(r: dict[str, str]) -> bool:
+        try:
+            return (int(r["tickets"]) in sizes and int(r["seed"]) in seeds
+                    and r["method"] in methods and r["objective"] in objectives)
+        except ValueError:
+            return False
+
     with ResultStore(csv_path.parent, FIELDS, ("tickets", "seed", "method", "objective"),
-                     name=csv_path.name) as store:
+                     name=csv_path.name, drop=requested if a.redo else None) as store:
         store.refuse_other_settings(
             (((n, s, m, o), {"time_limit": a.time_limit}) for n in sizes for s in seeds
              for m in methods for o in objectives), as_number,
