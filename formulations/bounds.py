@@ -28,7 +28,11 @@ C_sum (:func:`csum_bounds`):
 * ``skill_stair``: the block bound on machines available from the queue of the first blocks
   on a skill with fewer agents (:func:`fluid_weighted_bound`);
 * ``skill_pair``: for a skill with two agents, the block relaxation solved exactly
-  (:func:`two_agent_block_bound`, machines available as in ``skill_stair``).
+  (:func:`two_agent_block_bound`, machines available as in ``skill_stair``);
+* ``skill_route``: a skill with one or two agents alone, its blocks routed exactly
+  (:func:`route_bound`: transfers between blocks as the agents would take them).
+
+C_max also has ``skill_route`` (the same routing, least makespan).
 """
 
 from __future__ import annotations
@@ -132,6 +136,12 @@ def cmax_bounds(inst: Instance) -> dict[str, float]:
                           for r in range(1, ld.n_agents + 1))
                 stair = max(stair, c_r + float(q[ld.tasks].min()))
     out["skill_stair"] = max(out["skill_assignment"], stair)
+    route = 0.0
+    for ld in loads:
+        r = route_bound(inst, ld.skill, td, "cmax")
+        if r is not None:
+            route = max(route, r + float(q[ld.tasks].min()))
+    out["skill_route"] = max(out["skill_stair"], route)
     return out
 
 
@@ -315,7 +325,93 @@ def csum_bounds(inst: Instance) -> dict[str, float]:
         pair = max(pair, two_agent_block_bound(ld.block_w, ld.block_p, alpha)
                    + ld.block_const + others)
     out["skill_pair"] = max(stair, pair)
+    route = 0.0
+    for ld in loads:
+        r = route_bound(inst, ld.skill, td, "csum")
+        if r is not None:
+            rest = np.ones(inst.n_tasks, dtype=bool)
+            rest[ld.tasks] = False
+            route = max(route, r + float(low[rest].sum()) + const)
+    out["skill_route"] = max(out["skill_pair"], route)
     return out
+
+
+ROUTE_MAX_BLOCKS = 13  # the exact block-routing bound runs up to this many blocks (2^n n^2)
+
+
+def route_bound(inst: Instance, s: int, td: TimeData, objective: str,
+                max_blocks: int = ROUTE_MAX_BLOCKS) -> float | None:
+    """The agents of skill s alone, done exactly: a lower bound on C_max, or on the sum of
+    z_v over the tasks of s, for skills with one or two agents and at most ``max_blocks``
+    blocks (else None).
+
+    Each agent does whole blocks (a chain on s, one agent without a break) one after another;
+    block J takes at least len_J (its durations and the transfers inside it) from its head's
+    start y_J, its task t ends no earlier than y_J + prefix_t, and the next block K starts no
+    earlier than the end of J plus the cheapest transfer of an agent of s from J's tail to K's
+    head; the first block no earlier than the least ready time plus initial transfer. Every
+    other constraint (the other skills, ``next``, the arc structure) is dropped, so the
+    optimum of what is left is a lower bound. It is found by dynamic programming over the sets
+    of blocks: for each set, the best path (C_max: least end; C_sum: least sum of w_J y_J,
+    with w_J the number of tasks of J, as in the traveling repairman recursion), then the best
+    split of the blocks between the (at most two) agents.
+    """
+    ags = inst.agents_of_skill[s].tolist()
+    blks = blocks(inst, s)
+    n, m = len(blks), len(ags)
+    if not n or m == 0 or m > 2 or n > max_blocks:
+        return None
+    heads = [b[0] for b in blks]
+    tails_ = [b[-1] for b in blks]
+    length = np.zeros(n)
+    extra = 0.0  # sum over tasks of prefix_t (C_sum)
+    for i, b in enumerate(blks):
+        pre = 0.0
+        for k, t in enumerate(b):
+            if k:
+                pre += min(td.trans[a][b[k - 1], t] for a in ags)
+            pre += float(td.duration[t])
+            extra += pre
+        length[i] = pre
+    setup = np.array([[min(td.trans[a][tails_[i], heads[j]] for a in ags) if i != j else 0.0
+                       for j in range(n)] for i in range(n)])
+    first = np.array([min(td.ready[a] + td.init[a, heads[j]] for a in ags) for j in range(n)])
+    w = np.array([float(len(b)) for b in blks])
+    full = (1 << n) - 1
+    best = np.full(full + 1, np.inf)  # per set: C_max or sum of w_J y_J of its best path
+    best[0] = 0.0
+    # f[S, j]: C_max: least end of a path over S ending at j; C_sum: least sum over S of
+    # w_K (y_K - y_j) of a path over S starting at j (built backwards)
+    f = np.full((full + 1, n), np.inf)
+    wsum = np.zeros(full + 1)
+    for S in range(1, full + 1):
+        members = [j for j in range(n) if S >> j & 1]
+        if len(members) == 1:
+            j = members[0]
+            wsum[S] = w[j]
+            f[S, j] = first[j] + length[j] if objective == "cmax" else 0.0
+        else:
+            j0 = members[0]
+            wsum[S] = wsum[S ^ (1 << j0)] + w[j0]
+            mem = np.array(members)
+            for j in members:
+                R = S ^ (1 << j)
+                if objective == "cmax":
+                    f[S, j] = float(np.min(f[R, mem] + setup[mem, j])) + length[j]
+                else:
+                    f[S, j] = float(np.min((length[j] + setup[j, mem]) * wsum[R] + f[R, mem]))
+        mem = np.array(members)
+        if objective == "cmax":
+            best[S] = float(f[S, mem].min())
+        else:
+            best[S] = float(np.min(wsum[S] * first[mem] + f[S, mem]))
+    if m == 1:
+        res = float(best[full])
+    else:
+        sets = np.arange(full + 1)
+        other = best[full ^ sets]
+        res = float((np.maximum(best, other) if objective == "cmax" else best + other).min())
+    return res if objective == "cmax" else res + extra
 
 
 PAIR_MAX_STEPS = 20_000  # grid points of the two-agent block bound's load axis

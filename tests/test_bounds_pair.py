@@ -154,3 +154,31 @@ def test_lockstep_needs_sole_agents_with_the_same_tasks() -> None:
     for a, b in cpsat.lockstep_pairs(inst):
         sa, sb = int(inst.agent_skill[a]), int(inst.agent_skill[b])
         assert (inst.required[:, sa] == inst.required[:, sb]).all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 100_000), st.sampled_from(["cmax", "csum"]), st.booleans())
+def test_route_bound_is_below_the_optimum(seed: int, objective: str, dc: bool) -> None:
+    """The exact block routing of one skill (``skill_route``), on random instances with chains
+    and on data-center instances with one or two robots: at most the enumerated optimum, and
+    never below the bound it extends."""
+    from matap.datacenter import generate
+
+    if dc:
+        inst = generate(2 + seed % 3, agents={"DR": 1 + seed % 2, "HW": 1 + seed % 2,
+                                              "WR": 1, "WS": 1}, seed=seed)
+    else:
+        inst = Instance.from_dict(random_instance_dict(seed, n_tasks=(2, 6), group_size=3,
+                                                       integer=bool(seed % 2)))
+    ref = enum.solve(inst, objective)
+    if ref.value is None:
+        return
+    parts = bounds.cmax_bounds(inst) if objective == "cmax" else bounds.csum_bounds(inst)
+    tol = 1e-6 * max(1.0, ref.value)
+    assert parts["skill_route"] <= ref.value + tol
+    assert parts["skill_route"] >= parts["skill_stair" if objective == "cmax" else "skill_pair"]
+    if dc:
+        from matap.formulations._arcs import TimeData
+
+        s = inst.skills.index("DR")
+        assert bounds.route_bound(inst, s, TimeData.of(inst), objective) is not None
