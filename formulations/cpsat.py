@@ -18,6 +18,9 @@ Model
 * cmax: C is at least each agent's ready time plus the durations and transfers on its path;
 * interchangeable agents (same skill, ready time and transfers, no ``next``) take their first
   tasks in index order (symmetry breaking);
+* lockstep agents (the only agents of two skills required by the same tasks) take the same arcs
+  (:func:`lockstep_pairs`);
+* the combinatorial lower bound (:mod:`.bounds`) as a row ``objective >= bound``;
 * a hint: the best of the dispatching rules / a greedy MDP roll-out (and ``enum`` on tiny
   instances).
 
