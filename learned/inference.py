@@ -73,7 +73,7 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
                checkpoint: str | Path | None = None, samples: int | None = None,
                seed: int = 0, device: str | None = None, max_rows: int = MAX_ROWS,
                reencode: int | None = None, temperature: float = DEFAULT_TEMPERATURE,
-               threads: int | None = None) -> list[Result]:
+               threads: int | None = None, nondelay: bool = False) -> list[Result]:
     """Solve every instance with the policy, batched; one :class:`Result` per instance.
 
     ``samples`` None: greedy decoding (method ``policy``); K >= 1: K sampled constructions per
@@ -88,6 +88,9 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
     the best of 1.0 / 0.3 / 0.1 on 8 instances, see ``reports/policy.md``).
     ``threads``: torch threads during the call (default ``$MATAP_TORCH_THREADS`` or 1: on the
     shared 2-core CPU two threads under load ran 14x slower than one, ``learned/README.md``).
+    ``nondelay``: non-delay decoding (methods ``policy-nd`` / ``policy-nd-sample``): every
+    construction, greedy and sampled, chooses its task among the valid tasks that can start
+    earliest (:func:`matap.learned.rollout.construct`).
     """
     if not temperature > 0:
         raise MatapInputError(f"temperature: must be > 0, got {temperature}")
@@ -96,7 +99,7 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
     torch.set_num_threads(max(1, n_threads))
     try:
         return _solve_many(instances, objective, checkpoint, samples, seed, device, max_rows,
-                           reencode, temperature)
+                           reencode, temperature, nondelay)
     finally:
         torch.set_num_threads(before)
 
@@ -104,7 +107,7 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
 def _solve_many(instances: Sequence[Instance], objective: str,
                 checkpoint: str | Path | None, samples: int | None, seed: int,
                 device: str | None, max_rows: int, reencode: int | None,
-                temperature: float) -> list[Result]:
+                temperature: float, nondelay: bool = False) -> list[Result]:
     """:func:`solve_many` without the thread setting."""
     check_objective(objective)
     if samples is not None and samples < 1:
@@ -113,7 +116,8 @@ def _solve_many(instances: Sequence[Instance], objective: str,
     model = get_model(checkpoint, objective, dev)
     S = model.cfg.n_skills
     out: list[Result | None] = [None] * len(instances)
-    method = "policy" if samples is None else "policy-sample"
+    method = ("policy" if samples is None else "policy-sample") if not nondelay else (
+        "policy-nd" if samples is None else "policy-nd-sample")
     ok = []
     for i, inst in enumerate(instances):
         if inst.n_skills != S:
@@ -136,13 +140,14 @@ def _solve_many(instances: Sequence[Instance], objective: str,
         idx = ok[c : c + chunk]
         insts = [instances[i] for i in idx]
         t0 = time.perf_counter()
-        env = construct(model, insts, greedy=True, seed=seed, device=dev, reencode=reencode)
+        env = construct(model, insts, greedy=True, seed=seed, device=dev, reencode=reencode,
+                        nondelay=nondelay)
         plans = env.plans()
         vals = env.objective(objective).cpu().numpy()
         if samples is not None:
             envs = construct(model, insts, repeat=samples, greedy=False, seed=seed,
                              key_offset=1, device=dev, reencode=reencode,
-                             temperature=temperature)
+                             temperature=temperature, nondelay=nondelay)
             sv = envs.objective(objective).cpu().numpy().reshape(len(insts), samples)
             splans = envs.plans()
         dt = (time.perf_counter() - t0) / len(insts)
@@ -156,8 +161,9 @@ def _solve_many(instances: Sequence[Instance], objective: str,
             if not sch.feasible:  # pragma: no cover - masks make this impossible
                 raise RuntimeError(f"policy built an infeasible plan: {sch.reason}")
             meta = {"checkpoint": str(checkpoint or default_checkpoint(objective)),
-                    "decoding": "greedy" if samples is None
-                    else f"best of greedy + {samples} at temperature {temperature}",
+                    "decoding": ("greedy" if samples is None
+                                 else f"best of greedy + {samples} at temperature {temperature}")
+                    + (", non-delay" if nondelay else ""),
                     "chosen": src}
             out[i] = Result(method, objective, plan, sch.objective(objective), None, "feasible",
                             dt, meta)
@@ -213,5 +219,48 @@ def _share_time(results: list[Result], t0: float) -> list[Result]:
     return results
 
 
+def solve_greedy_nd(inst: Instance, objective: str, *, time_limit: float | None = None,
+                    seed: int = 0, checkpoint: str | Path | None = None,
+                    samples: int | None = None) -> Result:
+    """``policy-nd``: greedy decoding restricted to the non-delay set (``nondelay`` of
+    :func:`solve_many`); the same network and checkpoint as ``policy``."""
+    return solve_many([inst], objective, checkpoint=checkpoint, seed=seed, nondelay=True)[0]
+
+
+def solve_sample_nd(inst: Instance, objective: str, *, time_limit: float | None = None,
+                    seed: int = 0, checkpoint: str | Path | None = None,
+                    samples: int | None = None, temperature: float | None = None) -> Result:
+    """``policy-nd-sample``: :func:`solve_sample` with non-delay decoding."""
+    k = DEFAULT_SAMPLES if samples is None else int(samples)
+    temp = DEFAULT_TEMPERATURE if temperature is None else float(temperature)
+    return solve_many([inst], objective, checkpoint=checkpoint, samples=k, seed=seed,
+                      temperature=temp, nondelay=True)[0]
+
+
+def solve_greedy_nd_batch(instances: Sequence[Instance], objective: str, *,
+                          time_limit: float | None = None, seed: int = 0,
+                          checkpoint: str | Path | None = None,
+                          samples: int | None = None) -> list[Result]:
+    """The batch solve of ``policy-nd`` (see :func:`solve_greedy_batch`)."""
+    t0 = time.perf_counter()
+    out = solve_many(instances, objective, checkpoint=checkpoint, seed=seed, nondelay=True)
+    return _share_time(out, t0)
+
+
+def solve_sample_nd_batch(instances: Sequence[Instance], objective: str, *,
+                          time_limit: float | None = None, seed: int = 0,
+                          checkpoint: str | Path | None = None, samples: int | None = None,
+                          temperature: float | None = None) -> list[Result]:
+    """The batch solve of ``policy-nd-sample`` (see :func:`solve_greedy_batch`)."""
+    t0 = time.perf_counter()
+    k = DEFAULT_SAMPLES if samples is None else int(samples)
+    temp = DEFAULT_TEMPERATURE if temperature is None else float(temperature)
+    out = solve_many(instances, objective, checkpoint=checkpoint, samples=k, seed=seed,
+                     temperature=temp, nondelay=True)
+    return _share_time(out, t0)
+
+
 solve_greedy.solve_batch = solve_greedy_batch  # type: ignore[attr-defined]
 solve_sample.solve_batch = solve_sample_batch  # type: ignore[attr-defined]
+solve_greedy_nd.solve_batch = solve_greedy_nd_batch  # type: ignore[attr-defined]
+solve_sample_nd.solve_batch = solve_sample_nd_batch  # type: ignore[attr-defined]

@@ -10,14 +10,25 @@ from matap.instance import Instance
 
 from .env import BatchedEnv
 from .features import observe, tt_features
-from .model import PolicyNet, agent_log_probs
+from .model import MASKED, PolicyNet, agent_log_probs
 from .rng import SKILL_STRIDE, STREAM_AGENT, STREAM_IDS, STREAM_TASK, gumbel, row_keys, uniform
+
+#: tolerance (time units) of "the smallest earliest start" in the non-delay set
+ND_TOL = 1e-6
+
+
+def nondelay_set(env: BatchedEnv, valid: torch.Tensor) -> torch.Tensor:
+    """(B, T) bool: the valid tasks whose earliest start is within :data:`ND_TOL` of the
+    smallest earliest start of a valid task in their row (never empty where ``valid`` is not:
+    the arg min belongs to it)."""
+    es = env.earliest_start().masked_fill(~valid, torch.inf)
+    return valid & (es <= es.min(dim=1, keepdim=True).values + ND_TOL)
 
 
 def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 1,
               greedy: bool = True, seed: int = 0, key_offset: int = 0,
               reencode: int | None = None, device: str | torch.device = "cpu",
-              temperature: float = 1.0) -> BatchedEnv:
+              temperature: float = 1.0, nondelay: bool = False) -> BatchedEnv:
     """Build one plan per row (``repeat`` rows per instance) with ``model``; returns the
     finished env (``env.plans()``, ``env.objective(...)``).
 
@@ -26,6 +37,12 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     feasible plan (safe mode). Sampling divides the logits by ``temperature``. The agent-task
     features are built in full only for a backbone pass; the decoder reads the chosen task's
     column (:meth:`matap.learned.features.Obs.at_column`: the same values).
+
+    ``nondelay``: the task is chosen only among the valid tasks whose earliest start (with the
+    allowed agent that starts it earliest on every required skill,
+    :meth:`BatchedEnv.earliest_start`) is the smallest, up to :data:`ND_TOL` (the non-delay
+    set of the ``-nd`` rules); the network still ranks the tasks of that set and picks the
+    agents. The features the network sees are unchanged.
 
     Reproducibility: every random number a row uses (its node ids at every backbone pass, its
     sampled tasks and agents: Gumbel arg max) comes from :mod:`.rng`, keyed by (``seed``, the
@@ -55,12 +72,15 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
                            uniform(keys, step, STREAM_IDS, 2 * a_idx + 1))
                 ht, ha = model.encode(obs, tt, env.inst_of, cache=cache, ids=ids)
             tl = model.task_logits(ht, obs)
+            if nondelay:
+                tl = tl.masked_fill(~nondelay_set(env, obs.valid), MASKED)
             if greedy:
                 t = tl.argmax(dim=1)
             else:
                 g = gumbel(keys, step, STREAM_TASK, t_idx)
+                ok = nondelay_set(env, obs.valid) if nondelay else obs.valid
                 t = (torch.log_softmax(tl / temperature, dim=1) + g).masked_fill(
-                    ~obs.valid, -torch.inf).argmax(dim=1)
+                    ~ok, -torch.inf).argmax(dim=1)
             cm = env.agent_choice_mask(t)
             al = model.agent_logits(ha, ht, obs, t)
             lp = agent_log_probs(al if greedy else al / temperature, cm)  # (B, S, A)

@@ -96,6 +96,8 @@ METHODS: dict[str, str] = {
     # learned policy (learned/): imports torch
     "policy": "matap.learned.inference:solve_greedy",
     "policy-sample": "matap.learned.inference:solve_sample",
+    "policy-nd": "matap.learned.inference:solve_greedy_nd",  # non-delay decoding, same weights
+    "policy-nd-sample": "matap.learned.inference:solve_sample_nd",
 }
 
 #: the parameters every method has; the others are its options

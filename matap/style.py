@@ -27,6 +27,8 @@ METHOD_COLOURS: dict[str, str] = {
     "lns": "#009E73",           # green
     "policy": "#CC79A7",        # pink
     "policy-sample": "#7B3294",  # purple
+    "policy-nd": "#E7298A",     # magenta (policy, non-delay decoding)
+    "policy-nd-sample": "#54278F",  # dark purple
     "cpsat": "#000000",         # black
     "mip": "#7F7F7F",           # grey
     "mip-highs": "#8C564B",     # brown
@@ -37,7 +39,8 @@ METHOD_COLOURS: dict[str, str] = {
 }
 METHOD_MARKERS: dict[str, str] = {
     "fcfs": "o", "spt": "v", "lpt": "^", "greedy": "s", "insertion": "P", "ls": "D", "lns": "X",
-    "policy": "*", "policy-sample": "h", "cpsat": "o", "mip": "s", "mip-highs": "d", "enum": "x",
+    "policy": "*", "policy-sample": "h", "policy-nd": "*",
+    "policy-nd-sample": "h", "cpsat": "o", "mip": "s", "mip-highs": "d", "enum": "x",
     "seq-exact": "p", "seq-ls": "<", "pooled": ">",
 }
 _RESERVE = ("#1B9E77", "#D95F02", "#7570B3", "#E7298A", "#66A61E", "#E6AB02", "#A6761D",

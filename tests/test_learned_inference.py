@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -175,3 +176,74 @@ def test_bench_runner_batches_policy_jobs(tmp_path) -> None:
                     if (n, m, o) in by}) == 1
     again = Runner(tmp_path / "b", progress=False)
     assert len(again.done) == len(jobs)
+
+
+def _seqs_of(plan) -> list[list[int]]:
+    return [list(map(int, s)) for s in plan.sequences]
+
+
+def _nondelay_instances():
+    import random
+
+    from matap.mdp import FeasibilityUnknown, InfeasibleInstance, State
+    from matap.randgen import random_instance
+
+    rnd = random.Random(99)
+    insts = []
+    while len(insts) < 6:
+        inst = random_instance(rnd.randrange(10**6), n_tasks=(3, 9), n_skills=4,
+                               agents_per_skill=(1, 3), chain_skills=rnd.choice(["one", "any"]))
+        try:
+            State(inst, safe=True)
+        except (InfeasibleInstance, FeasibilityUnknown):
+            continue
+        insts.append(inst)
+    return insts + [generate(6, seed=11), generate(10, seed=12, agents={"DR": 3, "HW": 2,
+                                                                         "WR": 1, "WS": 1})]
+
+
+@pytest.mark.parametrize("objective", ["csum", "cmax"])
+@pytest.mark.parametrize("greedy", [True, False])
+def test_nondelay_decoding_takes_an_earliest_task_every_step(objective: str, greedy: bool) -> None:
+    """``policy-nd``: replayed through the sequential MDP (``matap.mdp.State``, an independent
+    implementation), every task the construction took starts, with its earliest agents, no
+    later than any other valid task could (the non-delay set), greedy and sampled; the plan is
+    feasible and the same whatever the batch."""
+    from matap.learned.rollout import ND_TOL, construct
+    from matap.mdp import State
+
+    insts = _nondelay_instances()
+    model = get_model(None, objective)
+    env = construct(model, insts, greedy=greedy, seed=3, nondelay=True)
+    plain = construct(model, insts, greedy=greedy, seed=3)
+    differs = 0
+    for b, inst in enumerate(insts):
+        st = State(inst, safe=True)
+        for t, agents in env.actions(b):
+            starts = {int(u): st.completion_time(int(u), st.earliest_agents(int(u)))
+                      - float(inst.duration[u]) for u in np.flatnonzero(st.valid_tasks())}
+            assert starts[int(t)] <= min(starts.values()) + ND_TOL
+            st.step(int(t), agents)
+        assert st.done
+        assert evaluate(inst, env.plans()[b]).feasible
+        differs += _seqs_of(env.plans()[b]) != _seqs_of(plain.plans()[b])
+    assert differs  # the mask is not a no-op on these instances
+    alone = [construct(model, [i], greedy=greedy, seed=3, nondelay=True).plans()[0] for i in insts]
+    assert [_seqs_of(p) for p in alone] == [_seqs_of(p) for p in env.plans()]
+
+
+def test_nondelay_methods_are_registered_and_batched() -> None:
+    """``policy-nd`` / ``policy-nd-sample`` run through the registry (one instance) and their
+    batch solve gives the same plans and values."""
+    from matap.learned.inference import solve_greedy_nd_batch, solve_sample_nd_batch
+
+    insts = [generate(4, seed=s) for s in (1, 2, 3)]
+    for method, batch in (("policy-nd", solve_greedy_nd_batch),
+                          ("policy-nd-sample", solve_sample_nd_batch)):
+        one = [registry.solve(method, i, "csum", samples=2) if method.endswith("sample")
+               else registry.solve(method, i, "csum") for i in insts]
+        kw = {"samples": 2} if method.endswith("sample") else {}
+        many = batch(insts, "csum", **kw)
+        assert [r.method for r in one] == [method] * 3
+        assert [r.value for r in one] == [r.value for r in many]
+        assert all(evaluate(i, r.plan).feasible for i, r in zip(insts, one, strict=True))

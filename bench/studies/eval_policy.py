@@ -66,11 +66,16 @@ def _values(method: str, insts, objective: str, **kw) -> tuple[np.ndarray, float
     return v, time.perf_counter() - t0
 
 
+#: the decoding of every policy run of the study (``--decoding``; ``nondelay``: ``policy-nd``)
+DECODING = {"nondelay": False}
+
+
 def _policy(insts, objective: str, samples: int | None, checkpoint=None) -> tuple[np.ndarray, float]:
     from matap.learned.inference import solve_many
 
     t0 = time.perf_counter()
-    res = solve_many(insts, objective, samples=samples, checkpoint=checkpoint)
+    res = solve_many(insts, objective, samples=samples, checkpoint=checkpoint,
+                     nondelay=DECODING["nondelay"])
     return np.array([r.value for r in res]), time.perf_counter() - t0
 
 
@@ -168,6 +173,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="only compare DIR/<objective>.pt with the shipped checkpoints")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
     ap.add_argument("--out", default=str(REPORT))
+    ap.add_argument("--decoding", choices=("plain", "nondelay"), default="plain",
+                    help="nondelay: every policy run uses non-delay decoding (the methods "
+                         "policy-nd / policy-nd-sample), e.g. with --out reports/policy-nd.md")
     ap.add_argument("--report-from", default=None, metavar="JSON",
                     help="only rewrite the report from the results of an earlier run")
     args = ap.parse_args(argv)
@@ -179,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(args.threads)
+    DECODING["nondelay"] = args.decoding == "nondelay"
     objectives = args.objectives.split(",")
     if args.compare:
         res = compare(args.compare, args.n, objectives)
@@ -190,6 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     results: dict = {"main": {}, "ls": {}, "gen": {}, "threads": args.threads, "n": args.n,
                      "n_gen": args.n_gen, "n_ls": args.n_ls, "ls_time": args.ls_time,
                      "sample_k": args.sample_k, "load_start": os.getloadavg()[0],
+                     "decoding": args.decoding,
                      "command": study_command("matap.bench.studies.eval_policy", argv),
                      "machine": f"{cores()} cores ({cpu_model()})"}
     main_set = _instances(args.n, 40, DEFAULT)
@@ -246,7 +256,11 @@ def write_report(res: dict, path: Path, objectives: list[str]) -> None:
          "training); negative is better. Times: total wall time of each method on the set, "
          f"{res['threads']} torch thread(s), {res['machine']}, shared with other jobs (1-minute "
          f"load average {res['load_start']:.1f} at the start, {res['load_end']:.1f} at the end), "
-         "so times are pessimistic."))
+         "so times are pessimistic."
+         + (" **Decoding: non-delay** (`policy-nd` / `policy-nd-sample`: the shipped weights, "
+            "each task chosen among the valid tasks that can start earliest); every `policy` "
+            "and `policy-sample` figure below is that decoding."
+            if res.get("decoding") == "nondelay" else "")))
     L += [f"## Training distribution: 40 tickets, 8/8/3/2 agents, {res['n']} instances", "",
           "| objective | method | change vs FCFS | total time (s) |", "| --- | --- | ---: | ---: |"]
     for obj in objectives:
