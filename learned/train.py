@@ -54,14 +54,16 @@ from matap.plan import Plan, evaluate
 
 from .env import BatchedEnv
 from .features import feature_layout, n_features, observe, tt_features
-from .model import ModelConfig, PolicyNet, agent_log_probs, make_config
-from .rollout import construct
+from .model import MASKED, ModelConfig, PolicyNet, agent_log_probs, make_config
+from .rollout import construct, nondelay_set
 
 TRAIN_SEED0 = 1_000_000
 SELF_SEED0 = 2_000_000
 VAL_SEED0 = 900_000
-TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls")
+TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd")
 #: the constructive methods the ``best+ls`` teacher starts from (every reading of the rules)
+#: the non-delay readings: the ``best-nd`` teacher (plans a non-delay construction can replay)
+ND_READINGS = ("fcfs-nd", "spt-nd", "lpt-nd")
 CONSTRUCTIVE = ("fcfs", "spt", "lpt", "fcfs-nd", "spt-nd", "lpt-nd", "fcfs-append",
                 "spt-append", "lpt-append", "greedy")
 
@@ -100,6 +102,7 @@ class TrainConfig:
     threads: int = 2
     device: str = "cpu"
     init: str = ""  # start from the weights of this checkpoint (fine-tuning); "" from scratch
+    nondelay: bool = False  # non-delay decoding in training, validation and self-improvement
 
 
 # ---------------------------------------------------------------------------------- teachers
@@ -134,6 +137,10 @@ def teacher_plan(inst: Instance, objective: str, teacher: str, time_limit: float
                     if m in methods.METHODS), key=lambda r: r.value)
         plan = polish(inst, best.plan, objective, time_limit=time_limit, seed=seed)
         return plan, evaluate(inst, plan).objective(objective)
+    elif teacher == "best-nd":
+        from matap import methods
+
+        res = min((methods.solve(m, inst, objective) for m in ND_READINGS), key=lambda r: r.value)
     else:
         raise ValueError(f"unknown teacher {teacher!r} (known: {', '.join(TEACHERS)})")
     return res.plan, evaluate(inst, res.plan).objective(objective)
@@ -198,9 +205,12 @@ def _pick(mask: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
 
 
 def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan],
-                   gen: torch.Generator, reencode: int, device: str = "cpu"
-                   ) -> tuple[torch.Tensor, dict]:
-    """Loss of one batch (module docstring); returns (loss, stats)."""
+                   gen: torch.Generator, reencode: int, device: str = "cpu",
+                   nondelay: bool = False) -> tuple[torch.Tensor, dict]:
+    """Loss of one batch (module docstring); returns (loss, stats). ``nondelay``: the replay
+    and the targets keep to the non-delay set and the task distribution is the one non-delay
+    decoding samples from (:func:`matap.learned.rollout.nondelay_set`); rows whose plan leaves
+    that set stop there."""
     env = BatchedEnv(instances, safe=True, device=device)
     tgt = PlanTargets(env, plans)
     nt = env.n_tasks_i[env.inst_of]
@@ -214,7 +224,10 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
             act = ((nt - env.n_remaining) < depth) & ~env.done
             if not bool(act.any()):
                 break
-            cons = tgt.consistent(env.valid_tasks())
+            valid = env.valid_tasks()
+            cons = tgt.consistent(valid)
+            if nondelay:
+                cons &= nondelay_set(env, valid)
             t = _pick(cons, gen)
             live = act & cons.any(1)
             if not bool(live.any()):
@@ -234,8 +247,12 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
         if not bool(live.any()):
             break
         cons = tgt.consistent(obs.valid) & live[:, None]
-        live = live & cons.any(1)
         tl = model.task_logits(ht, obs)
+        if nondelay:
+            nd = nondelay_set(env, obs.valid)
+            cons &= nd
+            tl = tl.masked_fill(~nd, MASKED)
+        live = live & cons.any(1)
         logp = torch.log_softmax(tl, dim=1)
         lt = -torch.logsumexp(logp.masked_fill(~cons, -1e9), dim=1)
         hits += int((cons[env.rows, tl.argmax(1)] & live).sum())
@@ -280,12 +297,12 @@ def shape_of(tickets, agents, seed: int) -> tuple[int, dict]:
 
 
 def evaluate_policy(model: PolicyNet, instances: list[Instance], objective: str,
-                    fcfs: np.ndarray, batch: int = 32) -> float:
+                    fcfs: np.ndarray, batch: int = 32, nondelay: bool = False) -> float:
     """Mean change (%) of the greedy policy's objective against FCFS."""
     model.eval()
     vals = []
     for i in range(0, len(instances), batch):
-        env = construct(model, instances[i : i + batch], greedy=True)
+        env = construct(model, instances[i : i + batch], greedy=True, nondelay=nondelay)
         vals.append(env.objective(objective).cpu().numpy())
     model.train()
     v = np.concatenate(vals)
@@ -456,7 +473,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         due = (state["step"] % cfg.val_every == 0 if phase == "imitation"
                else state["round"] % cfg.val_every_rounds == 0)
         if cfg.val and (force_val or due):
-            val = evaluate_policy(model, val_insts, cfg.objective, val_fcfs)
+            val = evaluate_policy(model, val_insts, cfg.objective, val_fcfs,
+                                  nondelay=cfg.nondelay)
             if state["best_val"] is None or val < state["best_val"]:
                 state["best_val"] = val
                 save_checkpoint(out / "best.pt", model, cfg, dict(state, val=val), None, None,
@@ -471,7 +489,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
     def step_on(batch_d: list[dict], phase: str) -> tuple[float, float]:
         insts = [inst_of(d["seed"]) if "inst" not in d else d["inst"] for d in batch_d]
         plans = [Plan.from_lists(d["sequences"]) for d in batch_d]
-        loss, st = imitation_loss(model, insts, plans, gen, mcfg.reencode, dev)
+        loss, st = imitation_loss(model, insts, plans, gen, mcfg.reencode, dev,
+                                  nondelay=cfg.nondelay)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -510,7 +529,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         insts = make_instances(seeds_r, cfg.tickets, cfg.agents, cfg.profile)
         model.eval()
         env = construct(model, insts, repeat=cfg.samples, greedy=False,
-                        seed=cfg.seed * 1_000_003 + r, temperature=cfg.temperature)
+                        seed=cfg.seed * 1_000_003 + r, temperature=cfg.temperature,
+                        nondelay=cfg.nondelay)
         model.train()
         vals = env.objective(cfg.objective).view(len(insts), cfg.samples)
         best = vals.argmin(1)

@@ -195,3 +195,51 @@ def test_curriculum_shapes_and_best_ls_teacher() -> None:
             assert evaluate(inst, plan).objective(obj) == pytest.approx(val)
             best = min(methods.solve(m, inst, obj).value for m in CONSTRUCTIVE)
             assert val <= best + 1e-9
+
+
+@pytest.mark.parametrize("rule", ["fcfs-nd", "spt-nd", "lpt-nd"])
+def test_nondelay_replay_of_a_nondelay_rule_stays_in_the_nondelay_set(rule: str) -> None:
+    """The plans of the ``-nd`` readings (the ``best-nd`` teacher) can be replayed inside the
+    non-delay set: whichever consistent task of that set the replay takes, the set keeps a
+    consistent task until the plan is rebuilt exactly (what ``--nondelay`` imitation needs)."""
+    from matap import methods as registry
+    from matap.learned.rollout import nondelay_set
+
+    insts = [generate(n, agents=ag, seed=s) for n, ag, s in (
+        (4, AG, 1), (6, AG, 2), (8, {"DR": 3, "HW": 2, "WR": 1, "WS": 1}, 3), (10, None, 4))]
+    plans = [registry.solve(rule, i, "cmax").plan for i in insts]
+    for seed in range(3):
+        env = BatchedEnv(insts)
+        tgt = PlanTargets(env, plans)
+        gen = torch.Generator().manual_seed(seed)
+        while not env.all_done:
+            valid = env.valid_tasks()
+            cons = tgt.consistent(valid) & nondelay_set(env, valid)
+            assert bool(cons[~env.done].any(1).all())
+            w = cons.float()
+            w[w.sum(1) == 0, 0] = 1
+            t = torch.multinomial(w, 1, generator=gen).squeeze(1)
+            live = ~env.done
+            env.step(t, tgt.agents(t))
+            tgt.advance(t, live)
+        for p, q in zip(env.plans(), plans, strict=True):
+            assert [list(a) for a in p.sequences] == [list(a) for a in q.sequences]
+
+
+def test_nondelay_training_runs_with_the_best_nd_teacher(tmp_path) -> None:
+    """``--nondelay --teacher best-nd``: the teacher is the best of the ``-nd`` readings, the
+    loss has samples on every step, and the checkpoint records the decoding."""
+    from matap import methods as registry
+    from matap.learned.train import teacher_plan
+
+    inst = generate(3, agents=AG, seed=5)
+    plan, val = teacher_plan(inst, "cmax", "best-nd", 0.0)
+    best = min(registry.solve(m, inst, "cmax").value for m in ("fcfs-nd", "spt-nd", "lpt-nd"))
+    assert val == pytest.approx(best)
+    assert evaluate(inst, plan).feasible
+    path = train(_cfg(objective="cmax", teacher="best-nd", nondelay=True), tmp_path / "run",
+                 progress=False)
+    model, ck = load_model(path)
+    assert ck["train_config"]["nondelay"] is True
+    rows = list(csv.DictReader((tmp_path / "run" / "log.csv").open()))
+    assert rows and all(float(r["loss"]) > 0 for r in rows)

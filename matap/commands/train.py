@@ -17,6 +17,9 @@ def add_arguments(p) -> None:
     p.add_argument("--dim", type=int, default=None)
     p.add_argument("--heads", type=int, default=None)
     p.add_argument("--reencode", type=int, default=None, help="backbone every k steps")
+    p.add_argument("--nondelay", action="store_true",
+                   help="non-delay decoding in training, validation and self-improvement (for "
+                        "policy-nd; pair with --teacher best-nd, whose plans it can replay)")
     p.add_argument("--tickets", default="40",
                    help="tickets per instance, or a comma list (curriculum; the first one validates)")
     p.add_argument("--agents", default="DR=8,HW=8,WR=3,WS=2",
@@ -25,7 +28,7 @@ def add_arguments(p) -> None:
                    help="data-center generator profile: paper (default) or spec (the profile of "
                         "the checkpoints shipped before the calibration)")
     p.add_argument("--teacher", default="ls",
-                   help="rule, rules, rules+ls, ls, best+ls (default ls)")
+                   help="rule, rules, rules+ls, ls, best+ls, best-nd (default ls)")
     p.add_argument("--teacher-time", type=float, default=0.25, help="seconds of ls per instance")
     p.add_argument("--instances", type=int, default=400, help="imitation instances")
     p.add_argument("--epochs", type=float, default=4.0)
@@ -62,9 +65,9 @@ def run(args) -> int:
     from matap.mdp import check_objective
 
     check_objective(args.objective)
-    if args.teacher not in ("rule", "rules", "rules+ls", "ls", "best+ls"):
+    if args.teacher not in ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd"):
         raise MatapInputError(
-            f"--teacher: must be rule, rules, rules+ls, ls or best+ls, got {args.teacher!r}")
+            f"--teacher: must be rule, rules, rules+ls, ls, best+ls or best-nd, got {args.teacher!r}")
     positive_float("--teacher-time", args.teacher_time)
     positive_float("--lr", args.lr)
     positive_float("--temperature", args.temperature)
@@ -123,7 +126,7 @@ def run(args) -> int:
         polish_time=args.polish_time, temperature=args.temperature,
         round_steps=args.round_steps, val=args.val,
         val_every=args.val_every, seed=args.seed, threads=args.threads, device=device,
-        init=args.init,
+        init=args.init, nondelay=args.nondelay,
     )
     command = ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py")) \
         else list(sys.argv)
