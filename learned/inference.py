@@ -34,12 +34,18 @@ MAX_ROWS = 256  # rows (instances x samples) per batched construction
 _MODELS: dict[tuple[str, str], PolicyNet] = {}
 
 
-def default_checkpoint(objective: str) -> Path:
+def default_checkpoint(objective: str, nondelay: bool = False) -> Path:
+    """The shipped checkpoint of ``objective``; for non-delay decoding (``policy-nd``) the one
+    trained with it, ``<objective>-nd.pt``, where it is shipped (else the plain one)."""
+    if nondelay and (CHECKPOINT_DIR / f"{objective}-nd.pt").is_file():
+        return CHECKPOINT_DIR / f"{objective}-nd.pt"
     return CHECKPOINT_DIR / f"{objective}.pt"
 
 
-def get_model(checkpoint: str | Path | None, objective: str, device: str = "cpu") -> PolicyNet:
-    """The (cached) network of ``checkpoint`` (default: the shipped one for ``objective``).
+def get_model(checkpoint: str | Path | None, objective: str, device: str = "cpu",
+              nondelay: bool = False) -> PolicyNet:
+    """The (cached) network of ``checkpoint`` (default: the shipped one for ``objective`` and
+    the decoding, :func:`default_checkpoint`).
 
     Raises
     ------
@@ -47,7 +53,7 @@ def get_model(checkpoint: str | Path | None, objective: str, device: str = "cpu"
         The checkpoint file does not exist, is not a policy checkpoint, was trained for another
         objective than ``objective`` or on another feature layout than this version's.
     """
-    path = Path(checkpoint) if checkpoint else default_checkpoint(objective)
+    path = Path(checkpoint) if checkpoint else default_checkpoint(objective, nondelay)
     key = (str(path.resolve()), str(device))
     if key not in _MODELS:
         if not path.is_file():
@@ -113,7 +119,7 @@ def _solve_many(instances: Sequence[Instance], objective: str,
     if samples is not None and samples < 1:
         raise MatapInputError(f"samples: must be >= 1, got {samples}")
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
-    model = get_model(checkpoint, objective, dev)
+    model = get_model(checkpoint, objective, dev, nondelay)
     S = model.cfg.n_skills
     out: list[Result | None] = [None] * len(instances)
     method = ("policy" if samples is None else "policy-sample") if not nondelay else (
@@ -160,7 +166,7 @@ def _solve_many(instances: Sequence[Instance], objective: str,
             sch = evaluate(instances[i], plan)
             if not sch.feasible:  # pragma: no cover - masks make this impossible
                 raise RuntimeError(f"policy built an infeasible plan: {sch.reason}")
-            meta = {"checkpoint": str(checkpoint or default_checkpoint(objective)),
+            meta = {"checkpoint": str(checkpoint or default_checkpoint(objective, nondelay)),
                     "decoding": ("greedy" if samples is None
                                  else f"best of greedy + {samples} at temperature {temperature}")
                     + (", non-delay" if nondelay else ""),

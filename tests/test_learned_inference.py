@@ -32,6 +32,22 @@ def test_shipped_checkpoint_loads_and_is_small(objective: str) -> None:
 
 
 @pytest.mark.parametrize("objective", ["csum", "cmax"])
+def test_nondelay_methods_use_the_nondelay_checkpoint_where_one_is_shipped(objective: str) -> None:
+    """``policy-nd`` takes ``<objective>-nd.pt`` (trained with ``--nondelay``) when it is shipped,
+    the plain checkpoint otherwise; ``policy`` always the plain one; the result names it."""
+    nd = default_checkpoint(objective, nondelay=True)
+    plain = default_checkpoint(objective)
+    if nd != plain:
+        ck = torch.load(nd, weights_only=False)
+        assert ck["objective"] == objective and "optimizer" not in ck
+        assert nd.stat().st_size < 5 * 2**20
+        assert "--nondelay" in ck["command"]
+    inst = generate(4, seed=2)
+    assert registry.solve("policy-nd", inst, objective).meta["checkpoint"] == str(nd)
+    assert registry.solve("policy", inst, objective).meta["checkpoint"] == str(plain)
+
+
+@pytest.mark.parametrize("objective", ["csum", "cmax"])
 def test_shipped_policy_gives_feasible_plans(objective: str) -> None:
     insts = [generate(6, seed=31 + s) for s in range(2)]
     insts.append(generate(5, seed=3, agents={"DR": 2, "HW": 1, "WR": 1, "WS": 1}))
