@@ -176,6 +176,23 @@ def _solve_many(instances: Sequence[Instance], objective: str,
     return [r for r in out if r is not None]
 
 
+def _sampling(samples: int | None, temperature: float | None) -> dict:
+    """The keyword arguments of :func:`solve_many` for the sampled methods (defaults filled)."""
+    return {"samples": DEFAULT_SAMPLES if samples is None else int(samples),
+            "temperature": DEFAULT_TEMPERATURE if temperature is None else float(temperature)}
+
+
+def _timed(instances: Sequence[Instance], objective: str, **kw) -> list[Result]:
+    """:func:`solve_many` with each result's ``time_s`` set to the call's wall time (model
+    loading and checks included) shared out over the instances."""
+    t0 = time.perf_counter()
+    out = solve_many(instances, objective, **kw)
+    share = (time.perf_counter() - t0) / max(1, len(out))
+    for r in out:
+        r.time_s = share
+    return out
+
+
 def solve_greedy(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
                  checkpoint: str | Path | None = None, samples: int | None = None) -> Result:
     """``policy``: greedy decoding with the checkpoint (``time_limit``/``samples`` unused)."""
@@ -187,49 +204,15 @@ def solve_sample(inst: Instance, objective: str, *, time_limit: float | None = N
                  temperature: float | None = None) -> Result:
     """``policy-sample``: the best of the greedy plan and ``samples`` (default 16) sampled ones
     (option ``temperature``, default :data:`DEFAULT_TEMPERATURE`)."""
-    k = DEFAULT_SAMPLES if samples is None else int(samples)
-    temp = DEFAULT_TEMPERATURE if temperature is None else float(temperature)
-    return solve_many([inst], objective, checkpoint=checkpoint, samples=k, seed=seed,
-                      temperature=temp)[0]
-
-
-def solve_greedy_batch(instances: Sequence[Instance], objective: str, *,
-                       time_limit: float | None = None, seed: int = 0,
-                       checkpoint: str | Path | None = None,
-                       samples: int | None = None) -> list[Result]:
-    """The batch solve of ``policy`` (``bench/batched.py``): :func:`solve_greedy` of every
-    instance in one batched call, each plan the one it gives alone; ``time_s`` = the call's
-    wall time (model loading and checks included) shared out."""
-    t0 = time.perf_counter()
-    out = solve_many(instances, objective, checkpoint=checkpoint, seed=seed)
-    return _share_time(out, t0)
-
-
-def solve_sample_batch(instances: Sequence[Instance], objective: str, *,
-                       time_limit: float | None = None, seed: int = 0,
-                       checkpoint: str | Path | None = None, samples: int | None = None,
-                       temperature: float | None = None) -> list[Result]:
-    """The batch solve of ``policy-sample`` (see :func:`solve_greedy_batch`)."""
-    t0 = time.perf_counter()
-    k = DEFAULT_SAMPLES if samples is None else int(samples)
-    temp = DEFAULT_TEMPERATURE if temperature is None else float(temperature)
-    out = solve_many(instances, objective, checkpoint=checkpoint, samples=k, seed=seed,
-                     temperature=temp)
-    return _share_time(out, t0)
-
-
-def _share_time(results: list[Result], t0: float) -> list[Result]:
-    share = (time.perf_counter() - t0) / max(1, len(results))
-    for r in results:
-        r.time_s = share
-    return results
+    return solve_many([inst], objective, checkpoint=checkpoint, seed=seed,
+                      **_sampling(samples, temperature))[0]
 
 
 def solve_greedy_nd(inst: Instance, objective: str, *, time_limit: float | None = None,
                     seed: int = 0, checkpoint: str | Path | None = None,
                     samples: int | None = None) -> Result:
     """``policy-nd``: greedy decoding restricted to the non-delay set (``nondelay`` of
-    :func:`solve_many`); the same network and checkpoint as ``policy``."""
+    :func:`solve_many`; default checkpoint ``<objective>-nd.pt`` where shipped)."""
     return solve_many([inst], objective, checkpoint=checkpoint, seed=seed, nondelay=True)[0]
 
 
@@ -237,33 +220,39 @@ def solve_sample_nd(inst: Instance, objective: str, *, time_limit: float | None 
                     seed: int = 0, checkpoint: str | Path | None = None,
                     samples: int | None = None, temperature: float | None = None) -> Result:
     """``policy-nd-sample``: :func:`solve_sample` with non-delay decoding."""
-    k = DEFAULT_SAMPLES if samples is None else int(samples)
-    temp = DEFAULT_TEMPERATURE if temperature is None else float(temperature)
-    return solve_many([inst], objective, checkpoint=checkpoint, samples=k, seed=seed,
-                      temperature=temp, nondelay=True)[0]
+    return solve_many([inst], objective, checkpoint=checkpoint, seed=seed, nondelay=True,
+                      **_sampling(samples, temperature))[0]
 
 
-def solve_greedy_nd_batch(instances: Sequence[Instance], objective: str, *,
-                          time_limit: float | None = None, seed: int = 0,
-                          checkpoint: str | Path | None = None,
-                          samples: int | None = None) -> list[Result]:
-    """The batch solve of ``policy-nd`` (see :func:`solve_greedy_batch`)."""
-    t0 = time.perf_counter()
-    out = solve_many(instances, objective, checkpoint=checkpoint, seed=seed, nondelay=True)
-    return _share_time(out, t0)
+def solve_greedy_batch(instances: Sequence[Instance], objective: str, *,
+                       time_limit: float | None = None, seed: int = 0,
+                       checkpoint: str | Path | None = None,
+                       samples: int | None = None, nondelay: bool = False) -> list[Result]:
+    """The batch solve of ``policy`` (``bench/batched.py``; of ``policy-nd`` with
+    ``nondelay``): :func:`solve_greedy` of every instance in one batched call, each plan the one
+    it gives alone; ``time_s`` = the call's wall time (model loading and checks included)
+    shared out."""
+    return _timed(instances, objective, checkpoint=checkpoint, seed=seed, nondelay=nondelay)
 
 
-def solve_sample_nd_batch(instances: Sequence[Instance], objective: str, *,
-                          time_limit: float | None = None, seed: int = 0,
-                          checkpoint: str | Path | None = None, samples: int | None = None,
-                          temperature: float | None = None) -> list[Result]:
-    """The batch solve of ``policy-nd-sample`` (see :func:`solve_greedy_batch`)."""
-    t0 = time.perf_counter()
-    k = DEFAULT_SAMPLES if samples is None else int(samples)
-    temp = DEFAULT_TEMPERATURE if temperature is None else float(temperature)
-    out = solve_many(instances, objective, checkpoint=checkpoint, samples=k, seed=seed,
-                     temperature=temp, nondelay=True)
-    return _share_time(out, t0)
+def solve_sample_batch(instances: Sequence[Instance], objective: str, *,
+                       time_limit: float | None = None, seed: int = 0,
+                       checkpoint: str | Path | None = None, samples: int | None = None,
+                       temperature: float | None = None, nondelay: bool = False) -> list[Result]:
+    """The batch solve of ``policy-sample`` (of ``policy-nd-sample`` with ``nondelay``; see
+    :func:`solve_greedy_batch`)."""
+    return _timed(instances, objective, checkpoint=checkpoint, seed=seed, nondelay=nondelay,
+                  **_sampling(samples, temperature))
+
+
+def solve_greedy_nd_batch(instances: Sequence[Instance], objective: str, **kw) -> list[Result]:
+    """The batch solve of ``policy-nd`` (:func:`solve_greedy_batch` with ``nondelay``)."""
+    return solve_greedy_batch(instances, objective, nondelay=True, **kw)
+
+
+def solve_sample_nd_batch(instances: Sequence[Instance], objective: str, **kw) -> list[Result]:
+    """The batch solve of ``policy-nd-sample`` (:func:`solve_sample_batch` with ``nondelay``)."""
+    return solve_sample_batch(instances, objective, nondelay=True, **kw)
 
 
 solve_greedy.solve_batch = solve_greedy_batch  # type: ignore[attr-defined]
