@@ -33,14 +33,18 @@ def _cfg(**kw) -> TrainConfig:
     return TrainConfig(**base)
 
 
-def test_plan_targets_replay_reproduces_the_teacher_plan() -> None:
-    insts = [generate(4, agents=AG, seed=s) for s in range(3)]
-    plans = [rules.solve_rule(i, "csum", "spt").plan for i in insts]
+def _replay(insts, plans, seed: int, restrict=None) -> BatchedEnv:
+    """Replay ``plans`` through a batched env, each step a random task consistent with the plan
+    (and inside ``restrict(env, valid)`` when given), asserting that every unfinished row always
+    has one; the finished env."""
     env = BatchedEnv(insts)
     tgt = PlanTargets(env, plans)
-    gen = torch.Generator().manual_seed(0)
+    gen = torch.Generator().manual_seed(seed)
     while not env.all_done:
-        cons = tgt.consistent(env.valid_tasks())
+        valid = env.valid_tasks()
+        cons = tgt.consistent(valid)
+        if restrict is not None:
+            cons &= restrict(env, valid)
         assert bool(cons[~env.done].any(1).all())  # the plan is always reachable
         w = cons.float()
         w[w.sum(1) == 0, 0] = 1
@@ -48,6 +52,13 @@ def test_plan_targets_replay_reproduces_the_teacher_plan() -> None:
         live = ~env.done
         env.step(t, tgt.agents(t))
         tgt.advance(t, live)
+    return env
+
+
+def test_plan_targets_replay_reproduces_the_teacher_plan() -> None:
+    insts = [generate(4, agents=AG, seed=s) for s in range(3)]
+    plans = [rules.solve_rule(i, "csum", "spt").plan for i in insts]
+    env = _replay(insts, plans, seed=0)
     for p, q, inst in zip(env.plans(), plans, insts, strict=True):
         assert [list(a) for a in p.sequences] == [list(a) for a in q.sequences]
         assert evaluate(inst, p).csum == pytest.approx(evaluate(inst, q).csum)
@@ -209,19 +220,7 @@ def test_nondelay_replay_of_a_nondelay_rule_stays_in_the_nondelay_set(rule: str)
         (4, AG, 1), (6, AG, 2), (8, {"DR": 3, "HW": 2, "WR": 1, "WS": 1}, 3), (10, None, 4))]
     plans = [registry.solve(rule, i, "cmax").plan for i in insts]
     for seed in range(3):
-        env = BatchedEnv(insts)
-        tgt = PlanTargets(env, plans)
-        gen = torch.Generator().manual_seed(seed)
-        while not env.all_done:
-            valid = env.valid_tasks()
-            cons = tgt.consistent(valid) & nondelay_set(env, valid)
-            assert bool(cons[~env.done].any(1).all())
-            w = cons.float()
-            w[w.sum(1) == 0, 0] = 1
-            t = torch.multinomial(w, 1, generator=gen).squeeze(1)
-            live = ~env.done
-            env.step(t, tgt.agents(t))
-            tgt.advance(t, live)
+        env = _replay(insts, plans, seed=seed, restrict=nondelay_set)
         for p, q in zip(env.plans(), plans, strict=True):
             assert [list(a) for a in p.sequences] == [list(a) for a in q.sequences]
 
