@@ -72,13 +72,13 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
                            uniform(keys, step, STREAM_IDS, 2 * a_idx + 1))
                 ht, ha = model.encode(obs, tt, env.inst_of, cache=cache, ids=ids)
             tl = model.task_logits(ht, obs)
+            ok = nondelay_set(env, obs.valid) if nondelay else obs.valid
             if nondelay:
-                tl = tl.masked_fill(~nondelay_set(env, obs.valid), MASKED)
+                tl = tl.masked_fill(~ok, MASKED)
             if greedy:
                 t = tl.argmax(dim=1)
             else:
                 g = gumbel(keys, step, STREAM_TASK, t_idx)
-                ok = nondelay_set(env, obs.valid) if nondelay else obs.valid
                 t = (torch.log_softmax(tl / temperature, dim=1) + g).masked_fill(
                     ~ok, -torch.inf).argmax(dim=1)
             cm = env.agent_choice_mask(t)

@@ -61,9 +61,9 @@ TRAIN_SEED0 = 1_000_000
 SELF_SEED0 = 2_000_000
 VAL_SEED0 = 900_000
 TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd")
-#: the constructive methods the ``best+ls`` teacher starts from (every reading of the rules)
 #: the non-delay readings: the ``best-nd`` teacher (plans a non-delay construction can replay)
 ND_READINGS = ("fcfs-nd", "spt-nd", "lpt-nd")
+#: the constructive methods the ``best+ls`` teacher starts from (every reading of the rules)
 CONSTRUCTIVE = ("fcfs", "spt", "lpt", "fcfs-nd", "spt-nd", "lpt-nd", "fcfs-append",
                 "spt-append", "lpt-append", "greedy")
 
