@@ -164,6 +164,38 @@ class BatchedEnv:
         self.safe = safe
         self._mirrored = any(m is not None for m in self.mirrors)
 
+    # ------------------------------------------------------------------ static ranks
+    def rank_features(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The static extras of feature layout 2 per row (computed once, then cached):
+        (B, T, 4) float32 task features [its ticket's aggregated processing time / scale,
+        position in the FCFS, SPT and LPT priority lists / n_tasks] and (B, A, 1) float32
+        agent features [index among the agents of its skill / their number]; 0 on padding.
+        The priority lists are the rules' own (:func:`matap.heuristics.rules.priority_order`),
+        so a network can rank a non-delay set exactly as ``fcfs-nd`` / ``spt-nd`` /
+        ``lpt-nd`` do."""
+        if getattr(self, "_rank_cache", None) is None:
+            from matap.heuristics._tickets import tickets
+
+            n = len(self.instances)
+            tf = np.zeros((n, self.T, 4), np.float32)
+            af = np.zeros((n, self.A, 1), np.float32)
+            scale = self.scale_i.cpu().numpy()
+            for k, inst in enumerate(self.instances):
+                T = inst.n_tasks
+                if T:
+                    tk = tickets(inst)
+                    tf[k, :T, 0] = tk.processing[tk.ticket_of] / scale[k]
+                    for j, rule in enumerate(("fcfs", "spt", "lpt")):
+                        order = tk.task_order(tk.order(rule))
+                        tf[k, order, 1 + j] = np.arange(T, dtype=np.float32) / T
+                for s in range(inst.n_skills):
+                    ag = inst.agents_of_skill[s]
+                    af[k, ag, 0] = np.arange(len(ag), dtype=np.float32) / max(len(ag), 1)
+            io = self.inst_of
+            self._rank_cache = (torch.as_tensor(tf, device=self.device)[io],
+                                torch.as_tensor(af, device=self.device)[io])
+        return self._rank_cache
+
     # ------------------------------------------------------------------ queries
     @property
     def done(self) -> torch.Tensor:
@@ -235,6 +267,20 @@ class BatchedEnv:
         av = self.avail[self.rows, :, t]  # (B, A)
         sc = torch.where(m, av[:, None, :], torch.inf)
         a = sc.argmin(dim=2)
+        return torch.where(m.any(dim=2), a, -1)
+
+    def join_agents(self, t: torch.Tensor, tol: float = 1e-9) -> torch.Tensor:
+        """(B, S) long: per required skill of t the lowest-index allowed agent that can be at t
+        by its common start (the latest over the skills of the earliest allowed agent's
+        ``avail``; -1 for skills t does not require), as
+        :func:`matap.heuristics.rules.join_agents`: the agents of the ``-nd`` rules."""
+        m = self.agent_choice_mask(t)
+        av = self.avail[self.rows, :, t]  # (B, A)
+        sc = torch.where(m, av[:, None, :], torch.inf)  # (B, S, A)
+        first = sc.min(dim=2).values  # (B, S)
+        y = torch.where(m.any(dim=2), first, -torch.inf).max(dim=1).values  # (B,)
+        ok = m & (sc <= y[:, None, None] + tol)
+        a = ok.to(torch.int8).argmax(dim=2)
         return torch.where(m.any(dim=2), a, -1)
 
     # ------------------------------------------------------------------ transition

@@ -13,6 +13,21 @@ and divided by the instance's scale (its mean task duration); shifted times are 
 * task-task (u, v) (3 S, static per instance): delta_suv / scale; v is u's successor on s; v is
   u's predecessor on s.
 
+Layout version 2 (``ModelConfig.features = 2``) appends static per-instance features that the
+dispatching rules rank by and that version 1 only gives through several attention hops:
+
+* task u (+4): its ticket's aggregated processing time / scale (the SPT/LPT key,
+  :mod:`matap.heuristics._tickets`); u's position in the FCFS, SPT and LPT priority lists
+  (:func:`matap.heuristics.rules.priority_order`) divided by the number of tasks;
+* agent a (+1): its index among the agents of its skill / the number of them (the ``join``
+  choice takes the lowest index);
+* agent-task (a, u) (+2): (avail_au - the earliest start of u) / scale, and whether a can be at
+  u by that start (the agents the ``join`` choice picks from).
+
+Measured on 6 instances of 40 tickets (session 4 of issue 12): on the 42 % of the steps where
+the non-delay set holds more than one task, the task's own duration explains 14-18 % of the
+choices of ``lpt-nd`` / ``spt-nd``, the priority position 100 %.
+
 Masks (``task_mask``: remaining real tasks, ``agent_mask``: real agents) come from the env and
 are never computed by the network.
 """
@@ -28,20 +43,31 @@ from .env import BatchedEnv
 CLIP = 50.0
 
 
-FEATURE_VERSION = 1  # bump when the meaning or order of a feature changes
+FEATURE_VERSION = 1  # the default layout; bump when the meaning or order of a feature changes
+FEATURE_VERSIONS = (1, 2)  # the layouts this module builds (module docstring)
+#: the extra widths of layout 2 (appended after the version-1 features)
+EXTRA_V2 = {"task": 4, "agent": 1, "at": 2}
 
 
-def n_features(S: int) -> dict[str, int]:
-    """Feature widths for S skills."""
-    return {"agent": S + 2, "task": S + 6, "at": 4, "tt": 3 * S}
+def n_features(S: int, version: int = FEATURE_VERSION) -> dict[str, int]:
+    """Feature widths for S skills in layout ``version``."""
+    w = {"agent": S + 2, "task": S + 6, "at": 4, "tt": 3 * S}
+    if version >= 2:
+        w["task"] += EXTRA_V2["task"]
+        w["agent"] += EXTRA_V2["agent"]
+        w["at"] += EXTRA_V2["at"]
+    return w
 
 
-def feature_layout(S: int) -> str:
-    """The signature of this module's feature layout for S skills, stored in checkpoints
-    (e.g. ``matap-features/1 agent=6 task=10 at=4 tt=12``): a network only makes sense on
-    the features it was trained on."""
-    w = n_features(S)
-    return f"matap-features/{FEATURE_VERSION} " + " ".join(f"{k}={v}" for k, v in w.items())
+def feature_layout(S: int, version: int = FEATURE_VERSION) -> str:
+    """The signature of layout ``version`` for S skills, stored in checkpoints (e.g.
+    ``matap-features/1 agent=6 task=10 at=4 tt=12``): a network only makes sense on the
+    features it was trained on."""
+    if version not in FEATURE_VERSIONS:
+        raise ValueError(f"feature layout version must be one of {FEATURE_VERSIONS}, "
+                         f"got {version!r}")
+    w = n_features(S, version)
+    return f"matap-features/{version} " + " ".join(f"{k}={v}" for k, v in w.items())
 
 
 @dataclass
@@ -55,13 +81,15 @@ class Obs:
     agent_mask: torch.Tensor  # (B, A)
     valid: torch.Tensor  # (B, T) the env's task mask
     env: BatchedEnv | None = None  # the env observed (for :meth:`at_column`)
+    est: torch.Tensor | None = None  # (B, T) float64 earliest starts (layout 2's at_column)
+    version: int = FEATURE_VERSION  # the feature layout
 
     def at_column(self, t: torch.Tensor) -> torch.Tensor:
         """(B, A, Fat): the agent-task features of task ``t[b]`` on each row (the same values
         as ``at_x[rows, :, t]``; computed for that column only when ``at_x`` was not built)."""
         if self.at_x is not None:
             return self.at_x[torch.arange(t.shape[0], device=t.device), :, t]
-        return at_column(self.env, t)
+        return at_column(self.env, t, self.version, self.est)
 
 
 def _tref(env: BatchedEnv) -> torch.Tensor:
@@ -72,10 +100,19 @@ def _tref(env: BatchedEnv) -> torch.Tensor:
     return torch.where(real_a.any(1), tref, 0.0)
 
 
-def at_column(env: BatchedEnv, t: torch.Tensor) -> torch.Tensor:
+def _slack(av: torch.Tensor, est: torch.Tensor, allowed: torch.Tensor,
+           sc: torch.Tensor) -> list[torch.Tensor]:
+    """Layout 2's agent-task extras from avail ``av``, the tasks' earliest starts ``est``
+    (broadcast to ``av``) and ``allowed``: the slack to the start and "there by the start"."""
+    d = torch.nan_to_num(av - est, nan=0.0, posinf=CLIP, neginf=-CLIP)
+    return [(d / sc).clamp(-CLIP, CLIP), (allowed & (d <= 1e-9)).double()]
+
+
+def at_column(env: BatchedEnv, t: torch.Tensor, version: int = FEATURE_VERSION,
+              est: torch.Tensor | None = None) -> torch.Tensor:
     """(B, A, Fat) float32: the agent-task features of :func:`observe` for the one task ``t[b]``
     of each row, computed for that column only (element by element the same operations, so the
-    same values)."""
+    same values). ``est``: the rows' earliest starts (B, T) (layout 2; computed when None)."""
     rows = env.rows
     tref = _tref(env)
     sc3 = env.scale[:, None]
@@ -85,12 +122,17 @@ def at_column(env: BatchedEnv, t: torch.Tensor) -> torch.Tensor:
     bat = env.bound_at[rows, :, t].gather(1, sk)  # (B, A)
     mine = env.bound == t[:, None]
     allowed = req_a & (((env.bound < 0) & (bat < 0)) | mine)
-    at = torch.stack([
+    cols = [
         ((av - env.ready) / sc3).clamp(-CLIP, CLIP),
         ((av - tref[:, None]) / sc3).clamp(-CLIP, CLIP),
         mine.double(),
         allowed.double(),
-    ], dim=2).float()
+    ]
+    if version >= 2:
+        if est is None:
+            est = env.earliest_start()
+        cols += _slack(av, est[rows, t][:, None], allowed, sc3)
+    at = torch.stack(cols, dim=2).float()
     return at * env.agent_real[:, :, None]
 
 
@@ -105,10 +147,12 @@ def tt_features(env: BatchedEnv) -> torch.Tensor:
     return x.permute(0, 2, 3, 1).float().contiguous()
 
 
-def observe(env: BatchedEnv, valid: torch.Tensor | None = None, *, at: bool = True) -> Obs:
+def observe(env: BatchedEnv, valid: torch.Tensor | None = None, *, at: bool = True,
+            version: int = FEATURE_VERSION) -> Obs:
     """The dynamic features of the current states (``valid``: the env's task mask, computed
     when not given). ``at`` False: the agent-task features are not built (``at_x`` None; the
-    decoder takes the chosen task's column from :meth:`Obs.at_column`)."""
+    decoder takes the chosen task's column from :meth:`Obs.at_column`). ``version``: the
+    feature layout (module docstring)."""
     if valid is None:
         valid = env.valid_tasks()
     real_a = env.agent_real
@@ -137,15 +181,23 @@ def observe(env: BatchedEnv, valid: torch.Tensor | None = None, *, at: bool = Tr
         shift(env.ready, sc)[..., None],
         (env.bound >= 0).double()[..., None],
     ], dim=2).float()
+    if version >= 2:
+        ts, ags = env.rank_features()
+        task_x = torch.cat([task_x, ts], dim=2)
+        agent_x = torch.cat([agent_x, ags], dim=2)
     if not at:
-        return Obs(task_x, agent_x, None, env.remaining.clone(), real_a, valid, env)
+        return Obs(task_x, agent_x, None, env.remaining.clone(), real_a, valid, env, est,
+                   version)
     sc3 = env.scale[:, None, None]
     ar = torch.arange(env.T, device=env.device)
-    at_x = torch.stack([
+    cols = [
         ((env.avail - env.ready[:, :, None]) / sc3).clamp(-CLIP, CLIP),
         shift(env.avail, sc3),
         (env.bound[:, :, None] == ar[None, None, :]).double(),
         allowed.double(),
-    ], dim=3).float()
+    ]
+    if version >= 2:
+        cols += _slack(env.avail, est[:, None, :], allowed, sc3)
+    at_x = torch.stack(cols, dim=3).float()
     at_x = at_x * real_a[:, :, None, None]
-    return Obs(task_x, agent_x, at_x, env.remaining.clone(), real_a, valid, env)
+    return Obs(task_x, agent_x, at_x, env.remaining.clone(), real_a, valid, env, est, version)

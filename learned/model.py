@@ -56,6 +56,10 @@ class ModelConfig:
     attention: str = "regrouped"  # or "naive"
     random_ids: bool = True
     reencode: int = 1  # backbone re-run every k construction steps (inference and training)
+    features: int = 1  # the feature layout version (:mod:`.features`)
+    # who picks the agents of the chosen task: "model" (the agent head) or "join" (the rule of
+    # the -nd readings: per skill the lowest-index allowed agent there by the common start)
+    agents: str = "model"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -77,6 +81,9 @@ CONFIGS: dict[str, dict] = {
 }
 
 
+AGENT_CHOICES = ("model", "join")
+
+
 def make_config(name: str, **overrides) -> ModelConfig:
     """A named configuration (``paper``, ``paper-lowedge``, ``cpu``, ``tiny``) with overrides."""
     if name not in CONFIGS:
@@ -86,6 +93,11 @@ def make_config(name: str, **overrides) -> ModelConfig:
                               f"{', '.join(CONFIGS)})")
     kw = dict(CONFIGS[name])
     kw.update({k: v for k, v in overrides.items() if v is not None})
+    if kw.get("agents", "model") not in AGENT_CHOICES:
+        from matap.errors import MatapInputError
+
+        raise MatapInputError(f"model: agents must be one of {', '.join(AGENT_CHOICES)}, "
+                              f"got {kw['agents']!r}")
     return ModelConfig(**kw)
 
 
@@ -210,7 +222,7 @@ class PolicyNet(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         self.cfg = cfg
-        nf = n_features(cfg.n_skills)
+        nf = n_features(cfg.n_skills, cfg.features)
         D, e, h = cfg.dim, cfg.edge_dim, max(cfg.dim // 2, 8)
         self.task_in = nn.Linear(nf["task"], h)
         self.agent_in = nn.Linear(nf["agent"], h)

@@ -28,7 +28,8 @@ def nondelay_set(env: BatchedEnv, valid: torch.Tensor) -> torch.Tensor:
 def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 1,
               greedy: bool = True, seed: int = 0, key_offset: int = 0,
               reencode: int | None = None, device: str | torch.device = "cpu",
-              temperature: float = 1.0, nondelay: bool = False) -> BatchedEnv:
+              temperature: float = 1.0, nondelay: bool = False,
+              agent_rule: str | None = None) -> BatchedEnv:
     """Build one plan per row (``repeat`` rows per instance) with ``model``; returns the
     finished env (``env.plans()``, ``env.objective(...)``).
 
@@ -37,6 +38,10 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     feasible plan (safe mode). Sampling divides the logits by ``temperature``. The agent-task
     features are built in full only for a backbone pass; the decoder reads the chosen task's
     column (:meth:`matap.learned.features.Obs.at_column`: the same values).
+
+    ``agent_rule``: who picks the agents, ``model`` (the agent head) or ``join``
+    (:meth:`BatchedEnv.join_agents`, the agents of the ``-nd`` rules); None: the network's
+    configuration (``ModelConfig.agents``).
 
     ``nondelay``: the task is chosen only among the valid tasks whose earliest start (with the
     allowed agent that starts it earliest on every required skill,
@@ -51,6 +56,7 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     not depend on the other instances of the batch, their order or the padding.
     """
     k = max(1, int(reencode or model.cfg.reencode))
+    agent_rule = agent_rule or getattr(model.cfg, "agents", "model")
     env = BatchedEnv(instances, repeat=repeat, safe=True, device=device)
     keys = row_keys(instances, seed, repeat, key_offset, env.device)
     tt = tt_features(env)
@@ -64,7 +70,8 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
         cache = model.tt_cache(tt)
         while not env.all_done:
             enc = step % k == 0 or ht is None
-            obs = observe(env, at=enc)  # the agent-task features: only for a backbone pass
+            # the agent-task features: only for a backbone pass
+            obs = observe(env, at=enc, version=model.cfg.features)
             if enc:
                 ids = None
                 if model.cfg.random_ids:
@@ -81,6 +88,10 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
                 g = gumbel(keys, step, STREAM_TASK, t_idx)
                 t = (torch.log_softmax(tl / temperature, dim=1) + g).masked_fill(
                     ~ok, -torch.inf).argmax(dim=1)
+            if agent_rule == "join":
+                env.step(t, env.join_agents(t))
+                step += 1
+                continue
             cm = env.agent_choice_mask(t)
             al = model.agent_logits(ha, ht, obs, t)
             lp = agent_log_probs(al if greedy else al / temperature, cm)  # (B, S, A)

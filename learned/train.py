@@ -53,7 +53,7 @@ from matap.instance import Instance
 from matap.plan import Plan, evaluate
 
 from .env import BatchedEnv
-from .features import feature_layout, n_features, observe, tt_features
+from .features import FEATURE_VERSIONS, feature_layout, n_features, observe, tt_features
 from .model import MASKED, ModelConfig, PolicyNet, agent_log_probs, make_config
 from .rollout import construct, nondelay_set
 
@@ -102,6 +102,7 @@ class TrainConfig:
     threads: int = 2
     device: str = "cpu"
     init: str = ""  # start from the weights of this checkpoint (fine-tuning); "" from scratch
+    follow: bool = False  # replay best-nd plans in their rule's order (imitation_loss)
     nondelay: bool = False  # non-delay decoding in training, validation and self-improvement
 
 
@@ -138,12 +139,25 @@ def teacher_plan(inst: Instance, objective: str, teacher: str, time_limit: float
         plan = polish(inst, best.plan, objective, time_limit=time_limit, seed=seed)
         return plan, evaluate(inst, plan).objective(objective)
     elif teacher == "best-nd":
-        from matap import methods
-
-        res = min((methods.solve(m, inst, objective) for m in ND_READINGS), key=lambda r: r.value)
+        return teacher_plan_nd(inst, objective)[:2]
     else:
         raise ValueError(f"unknown teacher {teacher!r} (known: {', '.join(TEACHERS)})")
     return res.plan, evaluate(inst, res.plan).objective(objective)
+
+
+def teacher_plan_nd(inst: Instance, objective: str) -> tuple[Plan, float, str]:
+    """The ``best-nd`` teacher: the best plan of the ``-nd`` readings, its value and the
+    rule that built it (``fcfs``, ``spt`` or ``lpt``; the first of them on ties), so that a
+    replay can take the tasks in the rule's own order (:func:`imitation_loss` ``follow``)."""
+    from matap import methods
+
+    res = [(methods.solve(m, inst, objective), m) for m in ND_READINGS]
+    best, m = min(res, key=lambda r: r[0].value)
+    return best.plan, evaluate(inst, best.plan).objective(objective), m.split("-")[0]
+
+
+#: the column of each rule's priority position in :meth:`BatchedEnv.rank_features`
+FOLLOW_COLUMN = {"fcfs": 1, "spt": 2, "lpt": 3}
 
 
 def fcfs_value(inst: Instance, objective: str) -> float:
@@ -204,15 +218,59 @@ def _pick(mask: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
     return torch.multinomial(w, 1, generator=gen).squeeze(1)
 
 
+def follow_order(env: BatchedEnv, follow: list | None
+                 ) -> tuple[torch.Tensor, torch.Tensor] | None:
+    """(B, T) priority positions of each row (inf where the row follows nothing) and the (B,)
+    rows that follow something; None when no row does (see :func:`imitation_loss`). An entry
+    of ``follow`` is a rule name (its priority list) or the tasks in the order a construction
+    took them (a policy sample of self-improvement), or None."""
+    if follow is None or all(f is None for f in follow):
+        return None
+    tf = env.rank_features()[0] if any(isinstance(f, str) for f in follow) else None
+    pos = torch.full((env.B, env.T), torch.inf, device=env.device)
+    for b, f in enumerate(follow):
+        if isinstance(f, str):
+            pos[b] = tf[b, :, FOLLOW_COLUMN[f]]
+        elif f is not None:
+            order = torch.as_tensor(list(f), dtype=torch.long, device=env.device)
+            pos[b, order] = torch.arange(len(order), dtype=pos.dtype, device=env.device)
+    return pos, torch.tensor([f is not None for f in follow], device=env.device)
+
+
+def first_in_order(env: BatchedEnv, cons: torch.Tensor,
+                   order: tuple[torch.Tensor, torch.Tensor] | None) -> torch.Tensor:
+    """``cons`` (B, T) with, on the rows of ``order`` (:func:`follow_order`), only the task of
+    ``cons`` their rule ranks first."""
+    if order is None:
+        return cons
+    pos, fixed = order
+    k = pos.masked_fill(~cons, torch.inf).argmin(dim=1)
+    one = torch.zeros_like(cons)
+    one[env.rows, k] = True
+    return torch.where(fixed[:, None], cons & one, cons)
+
+
 def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan],
                    gen: torch.Generator, reencode: int, device: str = "cpu",
-                   nondelay: bool = False) -> tuple[torch.Tensor, dict]:
+                   nondelay: bool = False, follow: list | None = None
+                   ) -> tuple[torch.Tensor, dict]:
     """Loss of one batch (module docstring); returns (loss, stats). ``nondelay``: the replay
     and the targets keep to the non-delay set and the task distribution is the one non-delay
     decoding samples from (:func:`matap.learned.rollout.nondelay_set`); rows whose plan leaves
-    that set stop there."""
+    that set stop there. ``follow``: per plan, the rule (``fcfs``/``spt``/``lpt``) whose
+    non-delay reading built it, or the tasks in the order its construction took them, or
+    None: such a row is replayed in that order (the
+    consistent task the rule ranks first), so that its state is the rule's and the plan's agents
+    are the ones the rule chose there (with several consistent tasks taken in another order,
+    the ``join`` agent of a task can differ from the plan's: 16 % of the agent targets on 40
+    tickets); None rows keep the set-valued targets."""
     env = BatchedEnv(instances, safe=True, device=device)
     tgt = PlanTargets(env, plans)
+    order = follow_order(env, follow)
+
+    def first_only(cons: torch.Tensor) -> torch.Tensor:
+        return first_in_order(env, cons, order)
+
     nt = env.n_tasks_i[env.inst_of]
     # one depth fraction per batch (so that the compacted graphs have similar sizes), jittered
     dv = env.device
@@ -228,6 +286,7 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
             cons = tgt.consistent(valid)
             if nondelay:
                 cons &= nondelay_set(env, valid)
+            cons = first_only(cons)
             t = _pick(cons, gen)
             live = act & cons.any(1)
             if not bool(live.any()):
@@ -235,14 +294,14 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
             env.step(t, tgt.agents(t), active=live)
             tgt.advance(t, live)
     tt = tt_features(env)
-    obs = observe(env)
+    obs = observe(env, version=model.cfg.features)
     ht, ha = model.encode(obs, tt, env.inst_of, gen)
     total = torch.zeros((), device=env.device)
     n = 0
     hits = 0
     for j in range(reencode):
         if j:
-            obs = observe(env)
+            obs = observe(env, version=model.cfg.features)
         live = ~env.done
         if not bool(live.any()):
             break
@@ -252,16 +311,20 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
             nd = nondelay_set(env, obs.valid)
             cons &= nd
             tl = tl.masked_fill(~nd, MASKED)
+        cons = first_only(cons)
         live = live & cons.any(1)
         logp = torch.log_softmax(tl, dim=1)
         lt = -torch.logsumexp(logp.masked_fill(~cons, -1e9), dim=1)
         hits += int((cons[env.rows, tl.argmax(1)] & live).sum())
         t = _pick(cons, gen)
         cm = env.agent_choice_mask(t)
-        lp = agent_log_probs(model.agent_logits(ha, ht, obs, t), cm)  # (B, S, A)
         ta = tgt.agents(t)
         use = (ta >= 0) & cm.any(2)
-        la = -(torch.gather(lp, 2, ta.clamp(min=0)[:, :, None]).squeeze(2) * use).sum(1)
+        if model.cfg.agents == "join":  # the agents come from the rule: no agent loss
+            la = torch.zeros((), device=env.device)
+        else:
+            lp = agent_log_probs(model.agent_logits(ha, ht, obs, t), cm)  # (B, S, A)
+            la = -(torch.gather(lp, 2, ta.clamp(min=0)[:, :, None]).squeeze(2) * use).sum(1)
         total = total + ((lt + la) * live).sum()
         n += int(live.sum())
         with torch.no_grad():
@@ -323,7 +386,7 @@ def save_checkpoint(path: Path, model: PolicyNet, cfg: TrainConfig, state: dict,
         "model_config": model.cfg.to_dict(),
         "train_config": asdict(cfg),
         "objective": cfg.objective,
-        "feature_layout": feature_layout(model.cfg.n_skills),
+        "feature_layout": feature_layout(model.cfg.n_skills, model.cfg.features),
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "state": state,
         "command": command if command is not None else list(sys.argv),
@@ -362,18 +425,54 @@ def load_model(path: str | Path, device: str = "cpu") -> tuple[PolicyNet, dict]:
     matap.errors.MatapInputError
         The checkpoint was trained on another feature layout than this version's.
     """
+    from matap.errors import MatapInputError
+
     ck = torch.load(path, map_location=device, weights_only=False)
     S = int(ck["model_config"].get("n_skills", 4))
+    version = ck["model_config"].get("features", 1)
     layout = checkpoint_layout(ck)
-    if layout != feature_layout(S):
-        from matap.errors import MatapInputError
-
+    if version not in FEATURE_VERSIONS or layout != feature_layout(S, version):
+        known = ", ".join(repr(feature_layout(S, v)) for v in FEATURE_VERSIONS)
         raise MatapInputError(f"checkpoint: {str(path)!r} was trained on feature layout "
-                              f"{layout!r}, this version uses {feature_layout(S)!r}")
+                              f"{layout!r}, this version uses {known}")
     model = PolicyNet(ModelConfig(**ck["model_config"])).to(device)
     model.load_state_dict(ck["state_dict"])
     model.eval()
     return model, ck
+
+
+def widen_features(model: PolicyNet, version: int) -> PolicyNet:
+    """A copy of ``model`` for feature layout ``version`` (>= its own) that computes exactly
+    the same outputs: the input weights of the new features are 0, so they start unused and
+    fine-tuning (``matap train --init ... --features 2``) learns how to use them."""
+    old = model.cfg
+    if version == old.features:
+        return model
+    if version < old.features:
+        raise ValueError(f"cannot narrow features {old.features} -> {version}")
+    cfg = ModelConfig(**{**old.to_dict(), "features": version})
+    new = PolicyNet(cfg).to(next(model.parameters()).device)
+    sd = {k: v.clone() for k, v in model.state_dict().items()}
+    n0, n1 = n_features(old.n_skills, old.features), n_features(old.n_skills, version)
+    dt, da = n1["task"] - n0["task"], n1["agent"] - n0["agent"]
+    D = old.dim
+
+    def insert_cols(w: torch.Tensor, at: int, k: int) -> torch.Tensor:
+        z = w.new_zeros(w.shape[0], k)
+        return torch.cat([w[:, :at], z, w[:, at:]], dim=1)
+
+    sd["task_in.weight"] = insert_cols(sd["task_in.weight"], n0["task"], dt)
+    sd["agent_in.weight"] = insert_cols(sd["agent_in.weight"], n0["agent"], da)
+    # task head input: [task embedding (D), task features]; agent head input: [agent
+    # embedding (D), chosen task embedding (D), agent features, agent-task features]
+    sd["task_head.0.weight"] = insert_cols(sd["task_head.0.weight"], D + n0["task"], dt)
+    dat = n1["at"] - n0["at"]
+    sd["at_in.0.weight"] = insert_cols(sd["at_in.0.weight"], n0["at"], dat)
+    w = insert_cols(sd["agent_head.0.weight"], 2 * D + n0["agent"], da)
+    sd["agent_head.0.weight"] = insert_cols(w, 2 * D + n1["agent"] + n0["at"], dat)
+    new.load_state_dict(sd)
+    new.train(model.training)
+    return new
 
 
 # ---------------------------------------------------------------------------------- driver
@@ -407,13 +506,17 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         log(f"resumed from {ckpt} at step {state['step']}, round {state['round']}")
     elif cfg.init:
         init_model, _ = load_model(cfg.init, dev)
-        if init_model.cfg.to_dict() != mcfg.to_dict():
+        a, b = init_model.cfg.to_dict(), mcfg.to_dict()
+        if {**a, "features": b["features"], "agents": b["agents"]} != b \
+                or a["features"] > b["features"]:
             from matap.errors import MatapInputError
 
             raise MatapInputError(f"init: {cfg.init!r} has model configuration "
                                   f"{init_model.cfg.to_dict()}, this run {mcfg.to_dict()}")
-        model.load_state_dict(init_model.state_dict())
-        log(f"initialised from {cfg.init}")
+        model.load_state_dict(widen_features(init_model, mcfg.features).state_dict())
+        log(f"initialised from {cfg.init}"
+            + (f" (features {a['features']} -> {b['features']}, the new inputs' weights 0)"
+               if a["features"] != b["features"] else ""))
     gen = torch.Generator(device=dev).manual_seed(cfg.seed * 7919 + state["step"])
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
 
@@ -432,9 +535,16 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         with data_path.open("a") as f:
             for s in tqdm(todo, desc="teacher", disable=not progress):
                 inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
-                plan, val = teacher_plan(inst, cfg.objective, cfg.teacher, cfg.teacher_time, s)
+                follow = None
+                if cfg.teacher == "best-nd":
+                    plan, val, follow = teacher_plan_nd(inst, cfg.objective)
+                else:
+                    plan, val = teacher_plan(inst, cfg.objective, cfg.teacher,
+                                             cfg.teacher_time, s)
                 d = {"seed": s, "value": val, "fcfs": fcfs_value(inst, cfg.objective),
                      "sequences": [list(map(int, q)) for q in plan.sequences]}
+                if follow is not None:
+                    d["follow"] = follow
                 done[s] = d
                 f.write(json.dumps(d) + "\n")
                 f.flush()
@@ -489,8 +599,9 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
     def step_on(batch_d: list[dict], phase: str) -> tuple[float, float]:
         insts = [inst_of(d["seed"]) if "inst" not in d else d["inst"] for d in batch_d]
         plans = [Plan.from_lists(d["sequences"]) for d in batch_d]
+        follow = [d.get("follow", d.get("order")) if cfg.follow else None for d in batch_d]
         loss, st = imitation_loss(model, insts, plans, gen, mcfg.reencode, dev,
-                                  nondelay=cfg.nondelay)
+                                  nondelay=cfg.nondelay, follow=follow)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -545,8 +656,11 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
                 plan = polish(inst, plan, cfg.objective, time_limit=cfg.polish_time, seed=r)
             v1 = evaluate(inst, plan).objective(cfg.objective)
             gains.append(100 * (v1 / v0 - 1))
-            buffer.append({"seed": seeds_r[i], "sequences": [list(map(int, q))
-                                                             for q in plan.sequences]})
+            entry = {"seed": seeds_r[i], "sequences": [list(map(int, q))
+                                                       for q in plan.sequences]}
+            if cfg.follow and cfg.polish_time <= 0:  # the sample's own order (replayed as is)
+                entry["order"] = [t for t, _ in env.actions(i * cfg.samples + int(best[i]))]
+            buffer.append(entry)
         buffer = buffer[-cfg.buffer:]
         for s in {d["seed"] for d in buffer} - set(inst_cache):
             inst_cache[s] = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]

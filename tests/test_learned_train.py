@@ -242,3 +242,74 @@ def test_nondelay_training_runs_with_the_best_nd_teacher(tmp_path) -> None:
     assert ck["train_config"]["nondelay"] is True
     rows = list(csv.DictReader((tmp_path / "run" / "log.csv").open()))
     assert rows and all(float(r["loss"]) > 0 for r in rows)
+
+
+def test_follow_replay_matches_the_rules_agents_where_set_valued_replay_does_not() -> None:
+    """``follow``: a ``best-nd`` plan replayed in its rule's order (:func:`first_in_order`)
+    rebuilds the plan, and at every step the plan's agents are the ``join`` agents of the state
+    (so the agent targets are what the rule chose there). Replayed in a random consistent order
+    instead, some plan agents differ from the state's ``join`` agents (why ``follow`` exists)."""
+    from matap.learned.rollout import nondelay_set
+    from matap.learned.train import first_in_order, follow_order, teacher_plan_nd
+
+    insts = [generate(n, seed=s) for n, s in ((12, 1), (16, 2), (20, 3))]
+    out = [teacher_plan_nd(i, obj) for i, obj in zip(insts, ("cmax", "csum", "cmax"), strict=True)]
+    plans, rules_ = [o[0] for o in out], [o[2] for o in out]
+    mismatches = {}
+    for follow in (rules_, None):
+        env = BatchedEnv(insts)
+        tgt = PlanTargets(env, plans)
+        order = follow_order(env, follow)
+        gen = torch.Generator().manual_seed(0)
+        n = 0
+        while not env.all_done:
+            valid = env.valid_tasks()
+            cons = first_in_order(env, tgt.consistent(valid) & nondelay_set(env, valid), order)
+            live = ~env.done
+            assert bool(cons[live].any(1).all())
+            if follow is not None:
+                assert bool((cons.sum(1) <= 1).all())
+            w = cons.float()
+            w[w.sum(1) == 0, 0] = 1
+            t = torch.multinomial(w, 1, generator=gen).squeeze(1)
+            ta = tgt.agents(t)
+            n += int(((env.join_agents(t) != ta) & live[:, None]).any(1).sum())
+            env.step(t, ta)
+            tgt.advance(t, live)
+        assert [[list(a) for a in p.sequences] for p in env.plans()] == \
+            [[list(a) for a in q.sequences] for q in plans]
+        mismatches[follow is not None] = n
+    assert mismatches[True] == 0 and mismatches[False] > 0
+
+
+def test_follow_replays_a_sampled_construction_in_its_own_order() -> None:
+    """``follow`` with a construction's own task order (self-improvement samples): the replay
+    takes exactly the sampled steps, so the plan's agents are the ones sampled in that state."""
+    from matap.learned.model import PolicyNet, make_config
+    from matap.learned.rollout import construct, nondelay_set
+    from matap.learned.train import first_in_order, follow_order
+
+    torch.manual_seed(0)
+    model = PolicyNet(make_config("tiny", n_skills=4)).eval()
+    insts = [generate(n, agents=AG, seed=s) for n, s in ((5, 1), (7, 2))] + [generate(12, seed=3)]
+    built = construct(model, insts, greedy=False, seed=2, nondelay=True)
+    steps = [built.actions(b) for b in range(built.B)]
+    plans = built.plans()
+    env = BatchedEnv(insts)
+    tgt = PlanTargets(env, plans)
+    order = follow_order(env, [[t for t, _ in a] for a in steps])
+    k = 0
+    while not env.all_done:
+        valid = env.valid_tasks()
+        cons = first_in_order(env, tgt.consistent(valid) & nondelay_set(env, valid), order)
+        t = cons.float().argmax(dim=1)
+        live = ~env.done
+        for b in range(env.B):
+            if bool(live[b]):
+                assert int(cons[b].sum()) == 1
+                task, agents = steps[b][k]
+                assert int(t[b]) == task
+                assert tuple(int(x) for x in tgt.agents(t)[b] if x >= 0) == agents
+        env.step(t, tgt.agents(t))
+        tgt.advance(t, live)
+        k += 1

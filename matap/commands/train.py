@@ -17,9 +17,18 @@ def add_arguments(p) -> None:
     p.add_argument("--dim", type=int, default=None)
     p.add_argument("--heads", type=int, default=None)
     p.add_argument("--reencode", type=int, default=None, help="backbone every k steps")
+    p.add_argument("--features", type=int, default=None,
+                   help="feature layout: 1 (default) or 2 (adds the rules' priority positions; "
+                        "--init from a layout-1 checkpoint widens it with zero weights)")
     p.add_argument("--nondelay", action="store_true",
                    help="non-delay decoding in training, validation and self-improvement (for "
                         "policy-nd; pair with --teacher best-nd, whose plans it can replay)")
+    p.add_argument("--agent-choice", default=None, dest="agent_choice",
+                   help="who picks the agents of a chosen task: model (the agent head, default) "
+                        "or join (the -nd rules' choice; no agent loss)")
+    p.add_argument("--follow", action="store_true",
+                   help="with --nondelay --teacher best-nd: replay each teacher plan in the order "
+                        "of the rule that built it (the plan's agents then match the state)")
     p.add_argument("--tickets", default="40",
                    help="tickets per instance, or a comma list (curriculum; the first one validates)")
     p.add_argument("--agents", default="DR=8,HW=8,WR=3,WS=2",
@@ -105,17 +114,30 @@ def run(args) -> int:
 
     import torch
 
+    from matap.learned.features import FEATURE_VERSIONS
     from matap.learned.model import make_config
     from matap.learned.train import TrainConfig, train
 
-    overrides = {k: getattr(args, k) for k in ("layers", "dim", "heads", "reencode")
+    if args.features is not None and args.features not in FEATURE_VERSIONS:
+        raise MatapInputError(f"--features: must be one of "
+                              f"{', '.join(map(str, FEATURE_VERSIONS))}, got {args.features}")
+    overrides = {k: getattr(args, k) for k in ("layers", "dim", "heads", "reencode", "features")
                  if getattr(args, k) is not None}
+    if args.agent_choice is not None:
+        from matap.learned.model import AGENT_CHOICES
+
+        if args.agent_choice not in AGENT_CHOICES:
+            raise MatapInputError(f"--agent-choice: must be one of {', '.join(AGENT_CHOICES)}, "
+                                  f"got {args.agent_choice!r}")
+        overrides["agents"] = args.agent_choice
     make_config(args.model, **overrides)  # unknown configuration: exit 2
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     if device not in ("cpu", "cuda") or (device == "cuda" and not torch.cuda.is_available()):
         raise MatapInputError(f"--device: must be cpu or cuda (when present), got {device!r}")
     from matap.jsonio import check_output_path
 
+    if args.follow and not (args.nondelay and args.teacher == "best-nd"):
+        raise MatapInputError("--follow: needs --nondelay and --teacher best-nd")
     check_output_path(out / "last.pt")  # under a file, not writable: one line, before training
     cfg = TrainConfig(
         objective=args.objective, model=args.model, model_overrides=overrides,
@@ -126,7 +148,7 @@ def run(args) -> int:
         polish_time=args.polish_time, temperature=args.temperature,
         round_steps=args.round_steps, val=args.val,
         val_every=args.val_every, seed=args.seed, threads=args.threads, device=device,
-        init=args.init, nondelay=args.nondelay,
+        init=args.init, nondelay=args.nondelay, follow=args.follow,
     )
     command = ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py")) \
         else list(sys.argv)
