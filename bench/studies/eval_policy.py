@@ -191,7 +191,8 @@ def main(argv: list[str] | None = None) -> int:
     objectives = args.objectives.split(",")
     if args.compare:
         res = compare(args.compare, args.n, objectives)
-        Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
+        if args.out != str(REPORT):  # the comparison goes to stdout; JSON only where asked
+            Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
         return 0
     if args.quick:
         args.n, args.n_ls, args.n_gen, args.n_teachers, args.ls_time = 4, 2, 1, 1, 0.2
