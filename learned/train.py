@@ -60,7 +60,7 @@ from .rollout import construct, nondelay_set
 TRAIN_SEED0 = 1_000_000
 SELF_SEED0 = 2_000_000
 VAL_SEED0 = 900_000
-TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd")
+TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd")
 #: the non-delay readings: the ``best-nd`` teacher (plans a non-delay construction can replay)
 ND_READINGS = ("fcfs-nd", "spt-nd", "lpt-nd")
 #: the constructive methods the ``best+ls`` teacher starts from (every reading of the rules)
@@ -158,6 +158,42 @@ def teacher_plan_nd(inst: Instance, objective: str) -> tuple[Plan, float, str]:
 
 #: the column of each rule's priority position in :meth:`BatchedEnv.rank_features`
 FOLLOW_COLUMN = {"fcfs": 1, "spt": 2, "lpt": 3}
+
+
+def sample_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
+                   progress: bool = False, chunk: int = 16) -> list[dict]:
+    """The ``sample-nd`` teacher's data: per instance the best of the ``best-nd`` plan, the
+    greedy non-delay plan of ``model`` and ``cfg.samples`` non-delay samples at
+    ``cfg.temperature`` (seeded by the instance seed); a rule plan carries ``follow`` (its
+    rule), a policy plan ``order`` (the tasks in the order its construction took them), so
+    ``--follow`` replays either in its own order. Expert iteration offline, one round."""
+    from tqdm import tqdm
+
+    model.eval()
+    out = []
+    K = max(1, cfg.samples)
+    for i in tqdm(range(0, len(seeds), chunk), desc="teacher", disable=not progress):
+        ss = seeds[i : i + chunk]
+        insts = [make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0] for s in ss]
+        greedy = construct(model, insts, nondelay=True)
+        samp = construct(model, insts, repeat=K, greedy=False, nondelay=True,
+                         temperature=cfg.temperature, seed=cfg.seed * 1_000_003 + ss[0])
+        gv = greedy.objective(cfg.objective).cpu().numpy()
+        sv = samp.objective(cfg.objective).view(len(insts), K).cpu().numpy()
+        gp, sp = greedy.plans(), samp.plans()
+        for j, (s, inst) in enumerate(zip(ss, insts, strict=True)):
+            plan, val, follow = teacher_plan_nd(inst, cfg.objective)
+            d = {"seed": s, "fcfs": fcfs_value(inst, cfg.objective)}
+            k = int(sv[j].argmin())
+            cands = [(val, plan, {"follow": follow}),
+                     (float(gv[j]), gp[j], {"order": [t for t, _ in greedy.actions(j)]}),
+                     (float(sv[j, k]), sp[j * K + k],
+                      {"order": [t for t, _ in samp.actions(j * K + k)]})]
+            v, plan, extra = min(cands, key=lambda c: c[0])
+            d.update({"value": evaluate(inst, plan).objective(cfg.objective),
+                      "sequences": [list(map(int, q)) for q in plan.sequences], **extra})
+            out.append(d)
+    return out
 
 
 def fcfs_value(inst: Instance, objective: str) -> float:
@@ -517,6 +553,13 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         log(f"initialised from {cfg.init}"
             + (f" (features {a['features']} -> {b['features']}, the new inputs' weights 0)"
                if a["features"] != b["features"] else ""))
+    teacher_model = None
+    if cfg.teacher == "sample-nd":
+        if not cfg.init:
+            from matap.errors import MatapInputError
+
+            raise MatapInputError("--teacher sample-nd: needs --init (the policy that samples)")
+        teacher_model = load_model(cfg.init, dev)[0]  # the init checkpoint, as it ships
     gen = torch.Generator(device=dev).manual_seed(cfg.seed * 7919 + state["step"])
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
 
@@ -530,7 +573,15 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
                 done[d["seed"]] = d
     seeds = [TRAIN_SEED0 + i for i in range(cfg.instances)]
     todo = [s for s in seeds if s not in done]
-    if todo:
+    if todo and cfg.teacher == "sample-nd":
+        t0 = time.perf_counter()
+        with data_path.open("a") as f:
+            for d in sample_teacher(teacher_model, todo, cfg, progress):
+                done[d["seed"]] = d
+                f.write(json.dumps(d) + "\n")
+                f.flush()
+        state["teacher_s"] = state.get("teacher_s", 0.0) + time.perf_counter() - t0
+    elif todo:
         t0 = time.perf_counter()
         with data_path.open("a") as f:
             for s in tqdm(todo, desc="teacher", disable=not progress):

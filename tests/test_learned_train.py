@@ -21,7 +21,7 @@ from matap.learned.env import BatchedEnv  # noqa: E402
 from matap.learned.inference import solve_many  # noqa: E402
 from matap.learned.model import PolicyNet, make_config  # noqa: E402
 from matap.learned.train import PlanTargets, TrainConfig, imitation_loss, load_model, train  # noqa: E402
-from matap.plan import evaluate  # noqa: E402
+from matap.plan import Plan, evaluate  # noqa: E402
 
 AG = {"DR": 2, "HW": 2, "WR": 1, "WS": 1}
 
@@ -313,3 +313,51 @@ def test_follow_replays_a_sampled_construction_in_its_own_order() -> None:
         env.step(t, tgt.agents(t))
         tgt.advance(t, live)
         k += 1
+
+
+def test_sample_teacher_is_no_worse_than_best_nd_and_replays_in_its_order(tmp_path) -> None:
+    """``sample-nd``: per instance a plan no worse than ``best-nd`` (the evaluator's value), and
+    every plan replayed with ``follow`` (its rule or its own task order) rebuilds it exactly;
+    a whole run with that teacher trains and checkpoints."""
+    from matap.learned.model import PolicyNet, make_config
+    from matap.learned.rollout import nondelay_set
+    from matap.learned.train import (
+        first_in_order,
+        follow_order,
+        make_instances,
+        sample_teacher,
+        save_checkpoint,
+        teacher_plan_nd,
+    )
+
+    torch.manual_seed(1)
+    model = PolicyNet(make_config("tiny", n_skills=4, features=2, agents="join")).eval()
+    cfg = _cfg(objective="cmax", tickets=5, teacher="sample-nd", samples=4, nondelay=True,
+               follow=True, model_overrides={"features": 2, "agents": "join"})
+    seeds = [1_000_000 + i for i in range(5)]
+    data = sample_teacher(model, seeds, cfg, chunk=3)
+    insts = make_instances(seeds, cfg.tickets, cfg.agents, cfg.profile)
+    for d, inst in zip(data, insts, strict=True):
+        assert d["value"] <= teacher_plan_nd(inst, "cmax")[1] + 1e-9
+        assert ("follow" in d) != ("order" in d)
+    plans = [Plan.from_lists(d["sequences"]) for d in data]
+    env = BatchedEnv(insts)
+    tgt = PlanTargets(env, plans)
+    order = follow_order(env, [d.get("follow", d.get("order")) for d in data])
+    while not env.all_done:
+        valid = env.valid_tasks()
+        cons = first_in_order(env, tgt.consistent(valid) & nondelay_set(env, valid), order)
+        live = ~env.done
+        assert bool(cons[live].any(1).all())
+        t = cons.float().argmax(dim=1)
+        env.step(t, tgt.agents(t))
+        tgt.advance(t, live)
+    assert [[list(a) for a in p.sequences] for p in env.plans()] == \
+        [[list(a) for a in q.sequences] for q in plans]
+    init = tmp_path / "init.pt"
+    save_checkpoint(init, model, cfg, {"step": 0})
+    path = train(_cfg(objective="cmax", tickets=5, teacher="sample-nd", samples=4,
+                      nondelay=True, follow=True, init=str(init),
+                      model_overrides={"features": 2, "agents": "join"}),
+                 tmp_path / "run", progress=False)
+    assert load_model(path)[0].cfg.agents == "join"

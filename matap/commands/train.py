@@ -37,7 +37,8 @@ def add_arguments(p) -> None:
                    help="data-center generator profile: paper (default) or spec (the profile of "
                         "the checkpoints shipped before the calibration)")
     p.add_argument("--teacher", default="ls",
-                   help="rule, rules, rules+ls, ls, best+ls, best-nd (default ls)")
+                   help="rule, rules, rules+ls, ls, best+ls, best-nd, sample-nd (the best of best-nd "
+                        "and --samples non-delay samples of the --init policy; default ls)")
     p.add_argument("--teacher-time", type=float, default=0.25, help="seconds of ls per instance")
     p.add_argument("--instances", type=int, default=400, help="imitation instances")
     p.add_argument("--epochs", type=float, default=4.0)
@@ -74,9 +75,10 @@ def run(args) -> int:
     from matap.mdp import check_objective
 
     check_objective(args.objective)
-    if args.teacher not in ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd"):
+    if args.teacher not in ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd"):
         raise MatapInputError(
-            f"--teacher: must be rule, rules, rules+ls, ls, best+ls or best-nd, got {args.teacher!r}")
+            f"--teacher: must be rule, rules, rules+ls, ls, best+ls, best-nd or sample-nd, "
+            f"got {args.teacher!r}")
     positive_float("--teacher-time", args.teacher_time)
     positive_float("--lr", args.lr)
     positive_float("--temperature", args.temperature)
@@ -136,8 +138,10 @@ def run(args) -> int:
         raise MatapInputError(f"--device: must be cpu or cuda (when present), got {device!r}")
     from matap.jsonio import check_output_path
 
-    if args.follow and not (args.nondelay and args.teacher == "best-nd"):
-        raise MatapInputError("--follow: needs --nondelay and --teacher best-nd")
+    if args.follow and not (args.nondelay and args.teacher in ("best-nd", "sample-nd")):
+        raise MatapInputError("--follow: needs --nondelay and --teacher best-nd or sample-nd")
+    if args.teacher == "sample-nd" and not (args.nondelay and args.follow and args.init):
+        raise MatapInputError("--teacher sample-nd: needs --nondelay --follow --init CKPT")
     check_output_path(out / "last.pt")  # under a file, not writable: one line, before training
     cfg = TrainConfig(
         objective=args.objective, model=args.model, model_overrides=overrides,
