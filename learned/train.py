@@ -161,16 +161,16 @@ FOLLOW_COLUMN = {"fcfs": 1, "spt": 2, "lpt": 3}
 
 
 def sample_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
-                   progress: bool = False, chunk: int = 16) -> list[dict]:
+                   progress: bool = False, chunk: int = 16):
     """The ``sample-nd`` teacher's data: per instance the best of the ``best-nd`` plan, the
     greedy non-delay plan of ``model`` and ``cfg.samples`` non-delay samples at
     ``cfg.temperature`` (seeded by the instance seed); a rule plan carries ``follow`` (its
     rule), a policy plan ``order`` (the tasks in the order its construction took them), so
-    ``--follow`` replays either in its own order. Expert iteration offline, one round."""
+    ``--follow`` replays either in its own order. Expert iteration offline, one round. Yields
+    the entries chunk by chunk (the caller appends them to the run's cache as they come)."""
     from tqdm import tqdm
 
     model.eval()
-    out = []
     K = max(1, cfg.samples)
     for i in tqdm(range(0, len(seeds), chunk), desc="teacher", disable=not progress):
         ss = seeds[i : i + chunk]
@@ -192,8 +192,7 @@ def sample_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
             v, plan, extra = min(cands, key=lambda c: c[0])
             d.update({"value": evaluate(inst, plan).objective(cfg.objective),
                       "sequences": [list(map(int, q)) for q in plan.sequences], **extra})
-            out.append(d)
-    return out
+            yield d
 
 
 def fcfs_value(inst: Instance, objective: str) -> float:
