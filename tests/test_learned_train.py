@@ -335,7 +335,7 @@ def test_sample_teacher_is_no_worse_than_best_nd_and_replays_in_its_order(tmp_pa
     cfg = _cfg(objective="cmax", tickets=5, teacher="sample-nd", samples=4, nondelay=True,
                follow=True, model_overrides={"features": 2, "agents": "join"})
     seeds = [1_000_000 + i for i in range(5)]
-    data = sample_teacher(model, seeds, cfg, chunk=3)
+    data = list(sample_teacher(model, seeds, cfg, chunk=3))
     insts = make_instances(seeds, cfg.tickets, cfg.agents, cfg.profile)
     for d, inst in zip(data, insts, strict=True):
         assert d["value"] <= teacher_plan_nd(inst, "cmax")[1] + 1e-9
