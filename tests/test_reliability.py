@@ -131,7 +131,10 @@ def test_ls_iteration_mode_ignores_the_clock():
 HERE = Path(__file__).resolve().parent
 
 _DRIVER = """
-import sys
+import signal, sys
+# Ctrl-C as from a terminal, even where the test run itself was started with SIGINT ignored
+# (a background job of a shell without job control): the tests send it on purpose
+signal.signal(signal.SIGINT, signal.default_int_handler)
 sys.path.insert(0, {tests!r})
 from matap import methods
 methods.METHODS.update(wait="fake_methods:wait_fcfs", boom="fake_methods:boom")
@@ -334,8 +337,16 @@ def test_an_interrupt_before_the_solver_has_really_started_is_not_lost():
         else:
             lost.set()
 
-    with pytest.raises(KeyboardInterrupt):
-        run_cancellable(run, cancel)
+    import signal
+
+    # the interrupt is simulated: it needs Python's SIGINT handler, which a run started with
+    # SIGINT ignored (a background job of a shell without job control) does not have
+    prev = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_cancellable(run, cancel)
+    finally:
+        signal.signal(signal.SIGINT, prev)
     assert lost.is_set() and ended == ["stopped"]
 
 
@@ -347,6 +358,7 @@ def test_ctrl_c_while_the_command_is_still_importing(tmp_path: Path):
     site.mkdir()
     (site / "sitecustomize.py").write_text(
         "import os, signal, sys\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)  # as from a terminal\n"
         "class Trip:\n"
         "    done = False\n"
         "    def find_spec(self, name, path=None, target=None):\n"
