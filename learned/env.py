@@ -162,6 +162,7 @@ class BatchedEnv:
                 if not self.trivially_safe[k] and instances[k].n_tasks:
                     self.mirrors[b] = State(instances[k], safe=True)  # may raise Infeasible
         self.safe = safe
+        self._rank_cache: tuple[torch.Tensor, torch.Tensor] | None = None  # rank_features
         self._mirrored = any(m is not None for m in self.mirrors)
 
     # ------------------------------------------------------------------ static ranks
@@ -173,7 +174,7 @@ class BatchedEnv:
         The priority lists are the rules' own (:func:`matap.heuristics.rules.priority_order`),
         so a network can rank a non-delay set exactly as ``fcfs-nd`` / ``spt-nd`` /
         ``lpt-nd`` do."""
-        if getattr(self, "_rank_cache", None) is None:
+        if self._rank_cache is None:
             from matap.heuristics._tickets import tickets
 
             n = len(self.instances)

@@ -17,11 +17,13 @@ from .rng import SKILL_STRIDE, STREAM_AGENT, STREAM_IDS, STREAM_TASK, gumbel, ro
 ND_TOL = 1e-6
 
 
-def nondelay_set(env: BatchedEnv, valid: torch.Tensor) -> torch.Tensor:
+def nondelay_set(env: BatchedEnv, valid: torch.Tensor,
+                 est: torch.Tensor | None = None) -> torch.Tensor:
     """(B, T) bool: the valid tasks whose earliest start is within :data:`ND_TOL` of the
     smallest earliest start of a valid task in their row (never empty where ``valid`` is not:
-    the arg min belongs to it)."""
-    es = env.earliest_start().masked_fill(~valid, torch.inf)
+    the arg min belongs to it). ``est``: ``env.earliest_start()`` when the caller has it
+    (an observation's ``Obs.est``), else computed."""
+    es = (env.earliest_start() if est is None else est).masked_fill(~valid, torch.inf)
     return valid & (es <= es.min(dim=1, keepdim=True).values + ND_TOL)
 
 
@@ -56,7 +58,7 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     not depend on the other instances of the batch, their order or the padding.
     """
     k = max(1, int(reencode or model.cfg.reencode))
-    agent_rule = agent_rule or getattr(model.cfg, "agents", "model")
+    agent_rule = agent_rule or model.cfg.agents
     env = BatchedEnv(instances, repeat=repeat, safe=True, device=device)
     keys = row_keys(instances, seed, repeat, key_offset, env.device)
     tt = tt_features(env)
@@ -79,7 +81,7 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
                            uniform(keys, step, STREAM_IDS, 2 * a_idx + 1))
                 ht, ha = model.encode(obs, tt, env.inst_of, cache=cache, ids=ids)
             tl = model.task_logits(ht, obs)
-            ok = nondelay_set(env, obs.valid) if nondelay else obs.valid
+            ok = nondelay_set(env, obs.valid, obs.est) if nondelay else obs.valid
             if nondelay:
                 tl = tl.masked_fill(~ok, MASKED)
             if greedy:
@@ -89,18 +91,16 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
                 t = (torch.log_softmax(tl / temperature, dim=1) + g).masked_fill(
                     ~ok, -torch.inf).argmax(dim=1)
             if agent_rule == "join":
-                env.step(t, env.join_agents(t))
-                step += 1
-                continue
-            cm = env.agent_choice_mask(t)
-            al = model.agent_logits(ha, ht, obs, t)
-            lp = agent_log_probs(al if greedy else al / temperature, cm)  # (B, S, A)
-            if not greedy:
-                B, S, A = lp.shape
-                g = gumbel(keys, step, STREAM_AGENT, sa_idx).view(B, S, A)
-                lp = (lp + g).masked_fill(~cm, -torch.inf)
-            a = lp.argmax(dim=2)
-            agents = torch.where(cm.any(dim=2), a, -1)
+                agents = env.join_agents(t)
+            else:
+                cm = env.agent_choice_mask(t)
+                al = model.agent_logits(ha, ht, obs, t)
+                lp = agent_log_probs(al if greedy else al / temperature, cm)  # (B, S, A)
+                if not greedy:
+                    B, S, A = lp.shape
+                    g = gumbel(keys, step, STREAM_AGENT, sa_idx).view(B, S, A)
+                    lp = (lp + g).masked_fill(~cm, -torch.inf)
+                agents = torch.where(cm.any(dim=2), lp.argmax(dim=2), -1)
             env.step(t, agents)
             step += 1
     return env

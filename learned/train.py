@@ -189,7 +189,7 @@ def sample_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
                      (float(gv[j]), gp[j], {"order": [t for t, _ in greedy.actions(j)]}),
                      (float(sv[j, k]), sp[j * K + k],
                       {"order": [t for t, _ in samp.actions(j * K + k)]})]
-            v, plan, extra = min(cands, key=lambda c: c[0])
+            _, plan, extra = min(cands, key=lambda c: c[0])
             d.update({"value": evaluate(inst, plan).objective(cfg.objective),
                       "sequences": [list(map(int, q)) for q in plan.sequences], **extra})
             yield d
@@ -294,17 +294,14 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     decoding samples from (:func:`matap.learned.rollout.nondelay_set`); rows whose plan leaves
     that set stop there. ``follow``: per plan, the rule (``fcfs``/``spt``/``lpt``) whose
     non-delay reading built it, or the tasks in the order its construction took them, or
-    None: such a row is replayed in that order (the
-    consistent task the rule ranks first), so that its state is the rule's and the plan's agents
-    are the ones the rule chose there (with several consistent tasks taken in another order,
-    the ``join`` agent of a task can differ from the plan's: 16 % of the agent targets on 40
-    tickets); None rows keep the set-valued targets."""
+    None. A row with an order is replayed in it (at each step, the consistent task that comes
+    first), so that its state is the teacher's and the plan's agents are the ones chosen
+    there. With several consistent tasks taken in another order, the ``join`` agent of a task
+    can differ from the plan's (16 % of the agent targets on 40 tickets). None rows keep the
+    set-valued targets."""
     env = BatchedEnv(instances, safe=True, device=device)
     tgt = PlanTargets(env, plans)
     order = follow_order(env, follow)
-
-    def first_only(cons: torch.Tensor) -> torch.Tensor:
-        return first_in_order(env, cons, order)
 
     nt = env.n_tasks_i[env.inst_of]
     # one depth fraction per batch (so that the compacted graphs have similar sizes), jittered
@@ -321,7 +318,7 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
             cons = tgt.consistent(valid)
             if nondelay:
                 cons &= nondelay_set(env, valid)
-            cons = first_only(cons)
+            cons = first_in_order(env, cons, order)
             t = _pick(cons, gen)
             live = act & cons.any(1)
             if not bool(live.any()):
@@ -343,10 +340,10 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
         cons = tgt.consistent(obs.valid) & live[:, None]
         tl = model.task_logits(ht, obs)
         if nondelay:
-            nd = nondelay_set(env, obs.valid)
+            nd = nondelay_set(env, obs.valid, obs.est)
             cons &= nd
             tl = tl.masked_fill(~nd, MASKED)
-        cons = first_only(cons)
+        cons = first_in_order(env, cons, order)
         live = live & cons.any(1)
         logp = torch.log_softmax(tl, dim=1)
         lt = -torch.logsumexp(logp.masked_fill(~cons, -1e9), dim=1)
@@ -477,9 +474,10 @@ def load_model(path: str | Path, device: str = "cpu") -> tuple[PolicyNet, dict]:
 
 
 def widen_features(model: PolicyNet, version: int) -> PolicyNet:
-    """A copy of ``model`` for feature layout ``version`` (>= its own) that computes exactly
-    the same outputs: the input weights of the new features are 0, so they start unused and
-    fine-tuning (``matap train --init ... --features 2``) learns how to use them."""
+    """A copy of ``model`` for feature layout ``version`` (>= its own; ``model`` itself when
+    it already has that layout) that computes exactly the same outputs: the input weights of
+    the new features are 0, so they start unused and fine-tuning (``matap train --init ...
+    --features 2``) learns how to use them."""
     old = model.cfg
     if version == old.features:
         return model
@@ -552,13 +550,10 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         log(f"initialised from {cfg.init}"
             + (f" (features {a['features']} -> {b['features']}, the new inputs' weights 0)"
                if a["features"] != b["features"] else ""))
-    teacher_model = None
-    if cfg.teacher == "sample-nd":
-        if not cfg.init:
-            from matap.errors import MatapInputError
+    if cfg.teacher == "sample-nd" and not cfg.init:
+        from matap.errors import MatapInputError
 
-            raise MatapInputError("--teacher sample-nd: needs --init (the policy that samples)")
-        teacher_model = load_model(cfg.init, dev)[0]  # the init checkpoint, as it ships
+        raise MatapInputError("--teacher sample-nd: needs --init (the policy that samples)")
     gen = torch.Generator(device=dev).manual_seed(cfg.seed * 7919 + state["step"])
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
 
@@ -575,6 +570,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
     if todo and cfg.teacher == "sample-nd":
         t0 = time.perf_counter()
         with data_path.open("a") as f:
+            teacher_model = load_model(cfg.init, dev)[0]  # the init checkpoint, as it ships
             for d in sample_teacher(teacher_model, todo, cfg, progress):
                 done[d["seed"]] = d
                 f.write(json.dumps(d) + "\n")

@@ -141,6 +141,10 @@ def test_train_cli_runs_and_rejects_bad_flags(tmp_path, capsys) -> None:
     assert slim["feature_layout"] == ck["feature_layout"] == feature_layout(4)
     assert ship.stat().st_size < (out / "last.pt").stat().st_size
     capsys.readouterr()
+    from matap.commands.train import TEACHERS as CLI_TEACHERS
+    from matap.learned.train import TEACHERS
+
+    assert CLI_TEACHERS == TEACHERS  # the command's early check knows every teacher
     for flag, value in (("--teacher", "oracle"), ("--model", "huge"), ("--batch", "0")):
         assert main(base + [flag, value]) == 2
         err = capsys.readouterr().err

@@ -7,6 +7,11 @@ HELP = "train the learned policy (imitation of a teacher, then self-improvement)
 ORDER = 80
 
 
+#: ``matap.learned.train.TEACHERS`` (repeated here so that a bad flag fails before torch loads;
+#: ``tests/test_learned_train.py`` checks that the two agree)
+TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd")
+
+
 def add_arguments(p) -> None:
     p.add_argument("--objective", required=True, help="cmax or csum")
     p.add_argument("--out", required=True, help="run folder (checkpoints, log.csv, teacher data)")
@@ -75,10 +80,9 @@ def run(args) -> int:
     from matap.mdp import check_objective
 
     check_objective(args.objective)
-    if args.teacher not in ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd"):
-        raise MatapInputError(
-            f"--teacher: must be rule, rules, rules+ls, ls, best+ls, best-nd or sample-nd, "
-            f"got {args.teacher!r}")
+    if args.teacher not in TEACHERS:
+        raise MatapInputError(f"--teacher: must be one of {', '.join(TEACHERS)}, "
+                              f"got {args.teacher!r}")
     positive_float("--teacher-time", args.teacher_time)
     positive_float("--lr", args.lr)
     positive_float("--temperature", args.temperature)
