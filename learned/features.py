@@ -24,9 +24,10 @@ dispatching rules rank by and that version 1 only gives through several attentio
 * agent-task (a, u) (+2): (avail_au - the earliest start of u) / scale, and whether a can be at
   u by that start (the agents the ``join`` choice picks from).
 
-Measured on 6 instances of 40 tickets (session 4 of issue 12): on the 42 % of the steps where
-the non-delay set holds more than one task, the task's own duration explains 14-18 % of the
-choices of ``lpt-nd`` / ``spt-nd``, the priority position 100 %.
+Measured on 6 instances of 40 tickets (``bench/studies/policy_diagnostics.py``): on the
+38-42 % of the steps where the non-delay set holds more than one task, the task's own
+duration explains 14-18 % of the choices of ``lpt-nd`` / ``spt-nd``, the priority position
+100 %.
 
 Masks (``task_mask``: remaining real tasks, ``agent_mask``: real agents) come from the env and
 are never computed by the network.

@@ -297,8 +297,8 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     None. A row with an order is replayed in it (at each step, the consistent task that comes
     first), so that its state is the teacher's and the plan's agents are the ones chosen
     there. With several consistent tasks taken in another order, the ``join`` agent of a task
-    can differ from the plan's (16 % of the agent targets on 40 tickets). None rows keep the
-    set-valued targets."""
+    can differ from the plan's (18 % of the agent targets on 40 tickets,
+    ``bench/studies/policy_diagnostics.py``). None rows keep the set-valued targets."""
     env = BatchedEnv(instances, safe=True, device=device)
     tgt = PlanTargets(env, plans)
     order = follow_order(env, follow)
