@@ -57,6 +57,12 @@ from . import _common as C
 from ._common import START, STOP
 
 PRESOLVE_MAX_ARCS = 10_000
+# C_max: CP-SAT's full-problem workers when ``params`` names none. Its default portfolio on
+# 2-4 workers leads with the LP-based search, whose bound on C_max is weak; the proofs come from
+# propagation (``no_lp``: no linear relaxation; ``fixed``: the model's search order).
+# Measured: C_max at 10-12 tickets (2/2/1/1) proven on every seed in 0.6-26 s, against 55 s at
+# 10 and 4 of 6 unproven at 11-12 with the default (reports/exact-scaling.md).
+CMAX_SUBSOLVERS = ("no_lp", "fixed")
 FLOW_MAX_ARCS = 20_000  # csum flow rows (one integer variable per arc) up to this many arcs
 
 
@@ -552,6 +558,9 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     ``lockstep``: agents that serve the same tasks in the same order in every plan take the
     same arcs (:func:`lockstep_pairs`; redundant, like ``symmetry``).
     ``params``: CP-SAT parameters to set (name: value, e.g. ``{"linearization_level": 2}``).
+    For C_max, unless ``params`` sets ``subsolvers`` or ``linearization_level``, the workers
+    are :data:`CMAX_SUBSOLVERS` (one worker: no linear relaxation); ``meta["subsolvers"]``
+    says which ran.
     """
     check_objective(objective)
     t0 = time.perf_counter()
@@ -593,7 +602,13 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     if presolve is None:  # big models: presolve (probing) can eat the whole time limit
         presolve = cpm.info["arcs"] <= PRESOLVE_MAX_ARCS
     prm.cp_model_presolve = bool(presolve)
-    for k, v in (params or {}).items():
+    params = dict(params or {})
+    if objective == "cmax" and not {"subsolvers", "linearization_level"} & set(params):
+        if prm.num_workers > 1:
+            prm.subsolvers.extend(CMAX_SUBSOLVERS)
+        else:
+            prm.linearization_level = 0
+    for k, v in params.items():
         if not hasattr(prm, k):
             from matap.errors import MatapInputError
 
@@ -612,6 +627,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     extra: dict[str, Any] = dict(cpm.info)
     extra["hint"] = hint_src
     extra["workers"] = int(prm.num_workers)
+    extra["subsolvers"] = list(prm.subsolvers) or None
     extra["presolve"] = bool(presolve)
     extra["cp_status"] = solver.StatusName(st)
     plan, value = None, None

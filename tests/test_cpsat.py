@@ -170,3 +170,24 @@ def test_complete_hint_is_the_first_solution() -> None:
     assert s.ObjectiveValue() / cpm.scale == pytest.approx(val)
     hinted = {h for h in cpm.model.Proto().solution_hint.vars}
     assert hinted == set(range(len(cpm.model.Proto().variables)))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_cmax_portfolio_keeps_the_optimum(seed: int) -> None:
+    """C_max runs on the propagation workers by default (``CMAX_SUBSOLVERS``; one worker: no
+    linear relaxation); a ``params`` choice replaces them; every setting proves enum's optimum."""
+    inst = random_instance(300 + seed, n_tasks=(4, 6), chain_skills="several", p_link=0.5)
+    opt = enum.solve(inst, "cmax").value
+    runs = {
+        "default": cpsat.solve(inst, "cmax", workers=2),
+        "one worker": cpsat.solve(inst, "cmax", workers=1),
+        "lp": cpsat.solve(inst, "cmax", workers=2, params={"subsolvers": ["default_lp"]}),
+    }
+    assert runs["default"].meta["subsolvers"] == list(cpsat.CMAX_SUBSOLVERS)
+    assert runs["one worker"].meta["subsolvers"] is None
+    assert runs["lp"].meta["subsolvers"] == ["default_lp"]
+    for name, r in runs.items():
+        assert r.status == "optimal", name
+        assert r.value == pytest.approx(opt), name
+    # C_sum keeps CP-SAT's own portfolio
+    assert cpsat.solve(inst, "csum", workers=2).meta["subsolvers"] is None
