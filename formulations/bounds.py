@@ -29,6 +29,9 @@ C_sum (:func:`csum_bounds`):
   on a skill with fewer agents (:func:`fluid_weighted_bound`);
 * ``skill_pair``: for a skill with two agents, the block relaxation solved exactly
   (:func:`two_agent_block_bound`, machines available as in ``skill_stair``);
+* ``skill_entry``: ``skill_stair`` / ``skill_pair`` plus the least weighted excess of the
+  agents' entries into the block heads over the cheapest ones (:func:`entry_excess`, an
+  assignment of heads to block tails and initial tasks);
 * ``skill_route``: a skill with one or two agents alone, its blocks routed exactly
   (:func:`route_bound`: transfers between blocks as the agents would take them).
 
@@ -325,6 +328,27 @@ def csum_bounds(inst: Instance) -> dict[str, float]:
         pair = max(pair, two_agent_block_bound(ld.block_w, ld.block_p, alpha)
                    + ld.block_const + others)
     out["skill_pair"] = max(stair, pair)
+    # the same block bounds with the agents' entries into the block heads: a head entered at
+    # more than its cheapest transfer delays its block's k tasks by the difference
+    entry = 0.0
+    for ld in loads:
+        if not len(ld.block_w):
+            continue
+        excess = entry_excess(inst, ld, td)
+        if excess <= 0:
+            continue
+        rest = np.ones(inst.n_tasks, dtype=bool)
+        rest[ld.tasks] = False
+        others = float(low[rest].sum()) + const
+        ready = np.sort(td.ready[inst.agents_of_skill[ld.skill]])
+        alphas = [ready] + [q_s.availability(ready)
+                            for q_s in _first_queues(inst, ld.skill, td, es)]
+        best_ld = max(fluid_weighted_bound(ld.block_w, ld.block_p, a) for a in alphas)
+        if ld.n_agents == 2:
+            best_ld = max(best_ld, two_agent_block_bound(ld.block_w, ld.block_p,
+                                                         np.max(np.vstack(alphas), axis=0)))
+        entry = max(entry, best_ld + ld.block_const + others + excess)
+    out["skill_entry"] = max(out["skill_pair"], entry)
     route = 0.0
     for ld in loads:
         r = route_bound(inst, ld.skill, td, "csum")
@@ -334,6 +358,58 @@ def csum_bounds(inst: Instance) -> dict[str, float]:
             route = max(route, r + float(low[rest].sum()) + const)
     out["skill_route"] = max(out["skill_pair"], route)
     return out
+
+
+def entry_excess(inst: Instance, ld: SkillLoad, td: TimeData) -> float:
+    """A lower bound on sum_J k_J d_J over the blocks J of skill ``ld.skill`` (k_J tasks), where
+    d_J >= 0 is how much longer the agent's transfer into J's head is than the cheapest one
+    that :class:`SkillLoad` counts in J's busy time.
+
+    Every block is entered once, from an agent's initial task or from the tail of another
+    block, and every tail and initial task is left at most once: the least weighted excess is
+    an assignment problem (heads to tails and agents), solved exactly. In a plan, block J's
+    agent is busy from its departure for the head to the tail's end, at least p_J + d_J, and
+    its tasks end at least d_J later than with p_J from the same departure; so a block bound
+    on sum k_J C_J with lengths p_J, plus this excess, is a lower bound too.
+    """
+    from ortools.graph.python import linear_sum_assignment
+
+    s = ld.skill
+    blks = blocks(inst, s)
+    ags = inst.agents_of_skill[s].tolist()
+    nb, m = len(blks), len(ags)
+    if nb < 1 or not m:
+        return 0.0
+    pos = {int(t): k for k, t in enumerate(ld.tasks.tolist())}
+    tails_ = [b[-1] for b in blks]
+    scale = 1000.0
+    cost = np.full((nb + m, nb + m), np.inf)
+    for i, blk in enumerate(blks):
+        h = blk[0]
+        cheapest = float(ld.busy[pos[h]] - td.duration[h])
+        k = float(len(blk))
+        bound_to = [a for a in ags if inst.next_task[a] == h]
+        for j, a in enumerate(ags):
+            if (bound_to and a not in bound_to) or (
+                    inst.next_task[a] >= 0 and inst.next_task[a] != h):
+                continue
+            cost[i, nb + j] = k * max(float(td.init[a, h]) - cheapest, 0.0)
+        if not bound_to:
+            for j, t in enumerate(tails_):
+                if j != i:
+                    cost[i, j] = k * max(min(float(td.trans[a][t, h]) for a in ags) - cheapest,
+                                         0.0)
+    cost[nb:, :] = 0.0  # unused tails and initial tasks
+    fin = np.isfinite(cost)
+    if not fin[:nb].any(axis=1).all():
+        return 0.0
+    ap = linear_sum_assignment.SimpleLinearSumAssignment()
+    rows, cols = np.nonzero(fin)
+    ap.add_arcs_with_cost(rows.tolist(), cols.tolist(),
+                          np.floor(cost[rows, cols] * scale).astype(np.int64).tolist())
+    if ap.solve() != ap.OPTIMAL:
+        return 0.0
+    return max(float(ap.optimal_cost()) / scale, 0.0)
 
 
 ROUTE_MAX_BLOCKS = 13  # the exact block-routing bound runs up to this many blocks (2^n n^2)

@@ -182,3 +182,57 @@ def test_route_bound_is_below_the_optimum(seed: int, objective: str, dc: bool) -
 
         s = inst.skills.index("DR")
         assert bounds.route_bound(inst, s, TimeData.of(inst), objective) is not None
+
+
+def _weighted_entries(inst, seqs, ld, td) -> float:
+    """sum over the blocks of ld's skill of k_J (entry transfer - cheapest entry) in a plan."""
+    from matap.formulations._arcs import blocks
+
+    blks = {b[0]: len(b) for b in blocks(inst, ld.skill)}
+    pos = {int(t): k for k, t in enumerate(ld.tasks.tolist())}
+    total = 0.0
+    for a in inst.agents_of_skill[ld.skill].tolist():
+        prev = None
+        for v in seqs[a]:
+            if v in blks:
+                d = float(td.init[a, v]) if prev is None else float(td.trans[a][prev, v])
+                total += blks[v] * (d - float(ld.busy[pos[v]] - td.duration[v]))
+            prev = v
+    return total
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 100_000))
+def test_entry_excess_is_below_every_plans_excess(seed: int) -> None:
+    """Against every feasible plan of a tiny instance with chains (tests/oracles.all_plans):
+    the assignment's weighted entry excess is at most the plan's own."""
+    from oracles import all_plans
+
+    from matap.formulations._arcs import TimeData
+    from matap.plan import Plan, evaluate
+
+    inst = Instance.from_dict(random_instance_dict(seed, n_tasks=(2, 3 + seed % 2),
+                                                   group_size=2))
+    td = TimeData.of(inst)
+    loads = [ld for ld in bounds._data(inst)[3] if len(ld.block_w)]
+    excess = {ld.skill: bounds.entry_excess(inst, ld, td) for ld in loads}
+    for seqs in all_plans(inst):
+        if not evaluate(inst, Plan.from_lists(seqs)).feasible:
+            continue
+        for ld in loads:
+            assert _weighted_entries(inst, seqs, ld, td) >= excess[ld.skill] - 1e-6
+
+
+def test_entry_bound_lifts_the_pair_bound_on_data_center_instances() -> None:
+    """On small data-center instances (2 robots) ``skill_entry`` is above ``skill_pair`` on
+    some seeds, and at most the enumerated optimum on all."""
+    from matap.datacenter import generate
+
+    lifted = 0
+    for seed in range(12):
+        inst = generate(3, agents={"DR": 2, "HW": 1, "WR": 1, "WS": 1}, seed=seed)
+        parts = bounds.csum_bounds(inst)
+        opt = enum.solve(inst, "csum").value
+        assert parts["skill_entry"] <= opt + 1e-6 * max(1.0, opt), seed
+        lifted += parts["skill_entry"] > parts["skill_pair"] + 1e-6
+    assert lifted >= 1
