@@ -57,12 +57,15 @@ from . import _common as C
 from ._common import START, STOP
 
 PRESOLVE_MAX_ARCS = 10_000
-# C_max: CP-SAT's full-problem workers when ``params`` names none. Its default portfolio on
-# 2-4 workers leads with the LP-based search, whose bound on C_max is weak; the proofs come from
-# propagation (``no_lp``: no linear relaxation; ``fixed``: the model's search order).
-# Measured: C_max at 10-12 tickets (2/2/1/1) proven on every seed in 0.6-26 s, against 55 s at
-# 10 and 4 of 6 unproven at 11-12 with the default (reports/exact-scaling.md).
-CMAX_SUBSOLVERS = ("no_lp", "fixed")
+# C_max: CP-SAT's full-problem workers when ``params`` names none, and the least number of
+# threads that runs both. Propagation without a linear relaxation (``no_lp``) proves the
+# data-center instances: C_max at 10-12 tickets (2/2/1/1) on every seed in seconds, where the
+# default portfolio on 2 workers (LP-based search first) leaves 4 of 6 unproven at 11-12 tickets;
+# the LP-based search (``default_lp``) proves the TSP-like ones (TSPLIB tours up to 29 nodes),
+# which ``no_lp`` alone leaves open. On 2 workers CP-SAT runs only the first full-problem
+# subsolver, so C_max gets one more thread (reports/exact-scaling.md, reports/external.md).
+CMAX_SUBSOLVERS = ("no_lp", "default_lp")
+CMAX_MIN_WORKERS = 3
 FLOW_MAX_ARCS = 20_000  # csum flow rows (one integer variable per arc) up to this many arcs
 
 
@@ -558,9 +561,10 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     ``lockstep``: agents that serve the same tasks in the same order in every plan take the
     same arcs (:func:`lockstep_pairs`; redundant, like ``symmetry``).
     ``params``: CP-SAT parameters to set (name: value, e.g. ``{"linearization_level": 2}``).
-    For C_max, unless ``params`` sets ``subsolvers`` or ``linearization_level``, the workers
-    are :data:`CMAX_SUBSOLVERS` (one worker: no linear relaxation); ``meta["subsolvers"]``
-    says which ran.
+    For C_max with 2 or more workers, unless ``params`` sets ``subsolvers``, the full-problem
+    workers are :data:`CMAX_SUBSOLVERS` and CP-SAT runs at least :data:`CMAX_MIN_WORKERS`
+    threads (``meta["workers"]`` and ``meta["subsolvers"]`` say what ran); one worker runs
+    CP-SAT's default search.
     """
     check_objective(objective)
     t0 = time.perf_counter()
@@ -603,11 +607,9 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
         presolve = cpm.info["arcs"] <= PRESOLVE_MAX_ARCS
     prm.cp_model_presolve = bool(presolve)
     params = dict(params or {})
-    if objective == "cmax" and not {"subsolvers", "linearization_level"} & set(params):
-        if prm.num_workers > 1:
-            prm.subsolvers.extend(CMAX_SUBSOLVERS)
-        else:
-            prm.linearization_level = 0
+    if objective == "cmax" and prm.num_workers > 1 and "subsolvers" not in params:
+        prm.subsolvers.extend(CMAX_SUBSOLVERS)
+        prm.num_workers = max(prm.num_workers, CMAX_MIN_WORKERS)
     for k, v in params.items():
         if not hasattr(prm, k):
             from matap.errors import MatapInputError

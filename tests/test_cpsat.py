@@ -91,7 +91,9 @@ def test_zero_times_exclude_circular_waits() -> None:
 def test_default_workers_and_options() -> None:
     inst = random_instance(11, n_tasks=6)
     r = cpsat.solve(inst, "cmax")
-    assert r.meta["workers"] == (os.cpu_count() or 1)
+    cores = os.cpu_count() or 1
+    assert r.meta["workers"] == (max(cores, cpsat.CMAX_MIN_WORKERS) if cores > 1 else 1)
+    assert cpsat.solve(inst, "csum").meta["workers"] == cores
     r1 = cpsat.solve(inst, "cmax", workers=1, symmetry=False, no_overlap=False,
                      cumulative=False)
     assert r1.meta["workers"] == 1
@@ -174,8 +176,9 @@ def test_complete_hint_is_the_first_solution() -> None:
 
 @pytest.mark.parametrize("seed", range(4))
 def test_cmax_portfolio_keeps_the_optimum(seed: int) -> None:
-    """C_max runs on the propagation workers by default (``CMAX_SUBSOLVERS``; one worker: no
-    linear relaxation); a ``params`` choice replaces them; every setting proves enum's optimum."""
+    """C_max on 2+ workers runs ``CMAX_SUBSOLVERS`` on at least ``CMAX_MIN_WORKERS`` threads;
+    one worker, or a ``params`` choice, keeps what was asked; every setting proves enum's
+    optimum."""
     inst = random_instance(300 + seed, n_tasks=(4, 6), chain_skills="several", p_link=0.5)
     opt = enum.solve(inst, "cmax").value
     runs = {
@@ -184,10 +187,14 @@ def test_cmax_portfolio_keeps_the_optimum(seed: int) -> None:
         "lp": cpsat.solve(inst, "cmax", workers=2, params={"subsolvers": ["default_lp"]}),
     }
     assert runs["default"].meta["subsolvers"] == list(cpsat.CMAX_SUBSOLVERS)
+    assert runs["default"].meta["workers"] == cpsat.CMAX_MIN_WORKERS
     assert runs["one worker"].meta["subsolvers"] is None
+    assert runs["one worker"].meta["workers"] == 1
     assert runs["lp"].meta["subsolvers"] == ["default_lp"]
+    assert runs["lp"].meta["workers"] == 2
     for name, r in runs.items():
         assert r.status == "optimal", name
         assert r.value == pytest.approx(opt), name
-    # C_sum keeps CP-SAT's own portfolio
-    assert cpsat.solve(inst, "csum", workers=2).meta["subsolvers"] is None
+    # C_sum keeps CP-SAT's own portfolio and the workers asked for
+    r = cpsat.solve(inst, "csum", workers=2)
+    assert r.meta["subsolvers"] is None and r.meta["workers"] == 2
