@@ -290,6 +290,29 @@ def write_table(path: str | Path, rows: Sequence[Mapping[str, Any]]) -> Path:
     return atomic_write(path, buf.getvalue().encode())
 
 
+def parse_redo(text: str, option: str = "--redo") -> set[tuple[str, str | None]]:
+    """A ``--redo`` list of studies: comma-separated METHOD (every objective) or
+    METHOD:OBJECTIVE. An unknown objective is one line naming it."""
+    from matap.errors import MatapInputError
+    from matap.mdp import OBJECTIVES
+
+    out: set[tuple[str, str | None]] = set()
+    for item in (x.strip() for x in text.split(",")):
+        if not item:
+            continue
+        method, _, obj = item.partition(":")
+        if obj and obj not in OBJECTIVES:
+            raise MatapInputError(f"{option}: unknown objective {obj!r} in {item!r} "
+                                  f"(use {' or '.join(OBJECTIVES)})")
+        out.add((method, obj or None))
+    return out
+
+
+def redo_matches(redo: set[tuple[str, str | None]], row: Mapping[str, str]) -> bool:
+    """Whether a stored row (``method`` and ``objective`` columns) is named by ``redo``."""
+    return (row["method"], None) in redo or (row["method"], row["objective"]) in redo
+
+
 def as_number(_name: str, v: Any) -> Any:
     """A :meth:`ResultStore.mismatch` normaliser: numbers compare as numbers (``60`` ==
     ``60.0``), anything else as text, empty as None."""

@@ -184,11 +184,19 @@ def test_study_writes_rows_resumes_without_recomputing_and_reports(tmp_path, mon
     def boom(*a, **k):
         raise AssertionError("a stored run was computed again")
 
+    real_run = anytime.run_one
     monkeypatch.setattr(anytime, "run_one", boom)
     png.unlink()
     assert anytime.main(argv) == 0  # every row stored: nothing runs, the report is rewritten
     assert (out / "results.csv").read_text() == before
     assert png.exists()
+    # --redo METHOD:OBJECTIVE runs those rows again, and only those
+    ran = []
+    monkeypatch.setattr(anytime, "run_one", lambda *a, **k: ran.append(a) or real_run(*a, **k))
+    assert anytime.main([*argv, "--redo", "cpsat:cmax"]) == 0
+    assert [(a[2], a[3]) for a in ran] == [("cmax", "cpsat")]
+    assert anytime.main([*argv, "--redo", "lns:csum"]) == 0  # no such stored row: nothing runs
+    assert len(ran) == 1
     # other settings than the stored rows', or a bad flag: one line, exit 2
     assert run(lambda: anytime.main([*argv[:2], "--time-limit", "0.4", *argv[4:]]), "anytime") == 2
     capsys.readouterr()

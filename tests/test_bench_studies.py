@@ -125,6 +125,38 @@ def test_external_refuses_rows_stored_with_another_time_limit(tmp_path: Path):
         external.main([*_args("external", tmp_path), "--small-limit", "7"])
 
 
+def test_external_redo_by_method_and_objective(tmp_path: Path, monkeypatch):
+    """``--redo cpsat:cmax`` recomputes only those rows; ``--redo cpsat`` both objectives."""
+    _needs("external")
+    args = [*_args("external", tmp_path), "--heuristics", ""]
+    assert external.main(args) == 0
+    first = {(r["objective"], r["method"]) for r in _rows(tmp_path / "r.csv")}
+    assert ("cmax", "cpsat") in first
+    ran: list[tuple[str, str]] = []
+    real = external.run_one
+
+    def counted(r):
+        ran.append((r["objective"], r["method"]))
+        return real(r)
+
+    monkeypatch.setattr(external, "run_one", counted)
+    assert external.main(args) == 0
+    assert ran == []  # everything stored: nothing runs
+    assert external.main([*args, "--redo", "cpsat:cmax"]) == 0
+    assert ran == [("cmax", "cpsat")]
+    assert {(r["objective"], r["method"]) for r in _rows(tmp_path / "r.csv")} == first
+    from matap.errors import MatapInputError
+
+    with pytest.raises(MatapInputError, match="--redo: unknown objective 'x'"):
+        external.main([*args, "--redo", "cpsat:x"])
+    from matap.bench.store import parse_redo, redo_matches
+
+    csum_row = {"method": "cpsat", "objective": "csum"}
+    assert redo_matches(parse_redo("cpsat"), csum_row)
+    assert not redo_matches(parse_redo("cpsat:cmax"), csum_row)
+    assert not redo_matches(parse_redo("mip:csum"), csum_row)
+
+
 def test_exact_scaling_refuses_rows_stored_with_another_time_limit(tmp_path: Path):
     assert exact_scaling.main(_args("exact_scaling", tmp_path)) == 0
     from matap.errors import MatapInputError

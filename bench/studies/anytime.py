@@ -360,10 +360,12 @@ def main(argv: list[str] | None = None) -> int:
                    help="CP-SAT threads of methods that take `workers` (default 1)")
     p.add_argument("--out", default="reports/anytime", help="output folder (default %(default)s)")
     p.add_argument("--note", default="", help="a line for the report, below the command")
+    p.add_argument("--redo", default="", help="comma-separated METHOD or METHOD:OBJECTIVE whose "
+                   "stored rows are run again (e.g. after a change of the method)")
     a = p.parse_args(argv)
     from matap import methods as registry
     from matap.bench.header import study_command
-    from matap.bench.store import ResultStore, as_number
+    from matap.bench.store import ResultStore, as_number, parse_redo, redo_matches
     from matap.enums import as_objective
     from matap.instance import Instance
 
@@ -395,7 +397,9 @@ def main(argv: list[str] | None = None) -> int:
     settings = {"seed": a.seed, "time_limit": a.time_limit, "workers": a.workers}
     from tqdm import tqdm
 
-    with ResultStore(out, FIELDS, KEY) as store:
+    redo = parse_redo(a.redo)
+    with ResultStore(out, FIELDS, KEY, drop=(lambda row: redo_matches(redo, row)) if redo
+                     else None) as store:
         store.refuse_other_settings(
             (((n, o, m), settings) for n, _, _ in found for o in objs for m in meths), as_number,
             hint="choose another --out, or the --time-limit/--seed/--workers it was made with")

@@ -292,8 +292,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="seconds for every method on the minimum-latency instances of 42+ nodes")
     p.add_argument("--only", default=None, help="comma-separated instance names (a subset)")
     p.add_argument("--note", default="", help="a line for the report header (how rows came)")
-    p.add_argument("--redo", default="", help="comma-separated methods whose stored rows are "
-                   "computed again (e.g. after a change of the method)")
+    p.add_argument("--redo", default="", help="comma-separated METHOD or METHOD:OBJECTIVE whose "
+                   "stored rows are computed again (e.g. after a change of the method)")
     p.add_argument("--csv", default="reports/external.csv")
     p.add_argument("--out", default="reports/external.md")
     a = p.parse_args(argv)
@@ -303,11 +303,11 @@ def main(argv: list[str] | None = None) -> int:
                         tuple(m for m in a.sequencing.split(",") if m))
     csv_path, out = Path(a.csv), Path(a.out)
     command = study_command("matap.bench.studies.external", argv)
-    from matap.bench.store import ResultStore, as_number
+    from matap.bench.store import ResultStore, as_number, parse_redo, redo_matches
 
-    redo = {m for m in a.redo.split(",") if m}
+    redo = parse_redo(a.redo)
     with ResultStore(csv_path.parent, FIELDS, ("instance", "objective", "method"),
-                     name=csv_path.name, drop=lambda row: row["method"] in redo) as store:
+                     name=csv_path.name, drop=lambda row: redo_matches(redo, row)) as store:
         store.refuse_other_settings(((_key(r), {"time_limit": r["time_limit"]}) for r in planned),
                                     as_number, hint="choose another --csv, or the limits it was "
                                     "made with")
