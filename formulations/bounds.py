@@ -301,53 +301,33 @@ def csum_bounds(inst: Instance) -> dict[str, float]:
         best_w = max(best_w, wb + extra + const)
     out["skill"] = best
     out["skill_weighted"] = best_w
-    stair = 0.0
+    # per skill, its blocks on machines available from the queue of the first heads (stair),
+    # exactly on two machines (pair), and either plus the agents' excess entries into the heads
+    # (entry: a head entered at more than its cheapest transfer delays its block's tasks)
+    stair = pair = entry = 0.0
     for ld in loads:
         if not len(ld.block_w):
             continue
         rest = np.ones(inst.n_tasks, dtype=bool)
         rest[ld.tasks] = False
-        others = float(low[rest].sum()) + const
+        base = float(low[rest].sum()) + const + ld.block_const
         ready = np.sort(td.ready[inst.agents_of_skill[ld.skill]])
-        for q_s in _first_queues(inst, ld.skill, td, es):
-            alpha = q_s.availability(ready)
-            stair = max(stair, fluid_weighted_bound(ld.block_w, ld.block_p, alpha)
-                        + ld.block_const + others)
-    out["skill_stair"] = stair
-    pair = 0.0
-    for ld in loads:
-        if ld.n_agents != 2 or not len(ld.block_w):
-            continue
-        rest = np.ones(inst.n_tasks, dtype=bool)
-        rest[ld.tasks] = False
-        others = float(low[rest].sum()) + const
-        ready = np.sort(td.ready[inst.agents_of_skill[ld.skill]])
-        alphas = [ready] + [q_s.availability(ready)
-                            for q_s in _first_queues(inst, ld.skill, td, es)]
-        alpha = np.max(np.vstack(alphas), axis=0)
-        pair = max(pair, two_agent_block_bound(ld.block_w, ld.block_p, alpha)
-                   + ld.block_const + others)
-    out["skill_pair"] = max(stair, pair)
-    # the same block bounds with the agents' entries into the block heads: a head entered at
-    # more than its cheapest transfer delays its block's k tasks by the difference
-    entry = 0.0
-    for ld in loads:
-        if not len(ld.block_w):
-            continue
-        excess = entry_excess(inst, ld, td)
-        if excess <= 0:
-            continue
-        rest = np.ones(inst.n_tasks, dtype=bool)
-        rest[ld.tasks] = False
-        others = float(low[rest].sum()) + const
-        ready = np.sort(td.ready[inst.agents_of_skill[ld.skill]])
-        alphas = [ready] + [q_s.availability(ready)
-                            for q_s in _first_queues(inst, ld.skill, td, es)]
-        best_ld = max(fluid_weighted_bound(ld.block_w, ld.block_p, a) for a in alphas)
+        queues = [q_s.availability(ready) for q_s in _first_queues(inst, ld.skill, td, es)]
+        best_ld = fluid_weighted_bound(ld.block_w, ld.block_p, ready)
+        for alpha in queues:
+            st_ld = fluid_weighted_bound(ld.block_w, ld.block_p, alpha)
+            stair = max(stair, st_ld + base)
+            best_ld = max(best_ld, st_ld)
         if ld.n_agents == 2:
-            best_ld = max(best_ld, two_agent_block_bound(ld.block_w, ld.block_p,
-                                                         np.max(np.vstack(alphas), axis=0)))
-        entry = max(entry, best_ld + ld.block_const + others + excess)
+            pr_ld = two_agent_block_bound(ld.block_w, ld.block_p,
+                                          np.max(np.vstack([ready, *queues]), axis=0))
+            pair = max(pair, pr_ld + base)
+            best_ld = max(best_ld, pr_ld)
+        excess = entry_excess(inst, ld, td)
+        if excess > 0:
+            entry = max(entry, best_ld + base + excess)
+    out["skill_stair"] = stair
+    out["skill_pair"] = max(stair, pair)
     out["skill_entry"] = max(out["skill_pair"], entry)
     route = 0.0
     for ld in loads:
