@@ -60,28 +60,18 @@ def _data(inst: Instance):
     return td, es, q, loads
 
 
-def head_transfer_assignment(inst: Instance, s: int, td: TimeData) -> tuple[float, float]:
-    """(cheapest total transfer into the block heads of skill s, the same by cheapest arcs).
-
-    Every block (a chain on s, done by one agent without a break) is entered once, either
-    from an agent's initial task or from the tail of another block, and every tail and every
-    initial task is left at most once: the cheapest such entry costs form an assignment
-    problem (heads to tails and agents), solved exactly; the second number is the sum of each
-    head's cheapest entry alone (what :class:`SkillLoad` counts). Both are lower bounds on the
-    agents' total transfer time into the heads.
-    """
-    from ortools.graph.python import linear_sum_assignment
-
+def _head_entry_costs(inst: Instance, s: int, td: TimeData) -> tuple[list, np.ndarray]:
+    """(the blocks of skill s, the (blocks + agents)^2 matrix of entry transfers): row i is
+    block i's head, entered from block j's tail (column j, cheapest over the skill's agents) or
+    from agent k's initial task (column blocks + k); inf where not allowed (``next``). The
+    agents' rows are 0: unused tails and initial tasks (an agent's last block, idle agents)."""
     blks = blocks(inst, s)
     ags = inst.agents_of_skill[s].tolist()
     nb, m = len(blks), len(ags)
-    if not nb or not m:
-        return 0.0, 0.0
-    heads = [b[0] for b in blks]
     tails_ = [b[-1] for b in blks]
-    scale = 1000.0
     cost = np.full((nb + m, nb + m), np.inf)
-    for i, h in enumerate(heads):
+    for i, blk in enumerate(blks):
+        h = blk[0]
         bound_to = [a for a in ags if inst.next_task[a] == h]
         for k, a in enumerate(ags):
             if bound_to and a not in bound_to:
@@ -93,19 +83,43 @@ def head_transfer_assignment(inst: Instance, s: int, td: TimeData) -> tuple[floa
             for j, t in enumerate(tails_):
                 if j != i:
                     cost[i, j] = min(td.trans[a][t, h] for a in ags)
-    cost[nb:, :] = 0.0  # unused tails and initial tasks (an agent's last block, idle agents)
-    fin = np.isfinite(cost)
-    greedy = float(np.where(fin[:nb], cost[:nb], np.inf).min(axis=1).sum())
-    if not np.isfinite(greedy):
-        return 0.0, 0.0
+    cost[nb:, :] = 0.0
+    return blks, cost
+
+
+def _assignment_min(cost: np.ndarray) -> float | None:
+    """The least total of an assignment over the finite entries of ``cost`` (None: none)."""
+    from ortools.graph.python import linear_sum_assignment
+
+    scale = 1000.0
     ap = linear_sum_assignment.SimpleLinearSumAssignment()
-    n = nb + m
-    rows, cols = np.nonzero(fin)
+    rows, cols = np.nonzero(np.isfinite(cost))
     ap.add_arcs_with_cost(rows.tolist(), cols.tolist(),
                           np.floor(cost[rows, cols] * scale).astype(np.int64).tolist())
-    if ap.solve() != ap.OPTIMAL or n == 0:
-        return greedy, greedy
-    return max(float(ap.optimal_cost()) / scale, 0.0), greedy
+    if len(cost) == 0 or ap.solve() != ap.OPTIMAL:
+        return None
+    return max(float(ap.optimal_cost()) / scale, 0.0)
+
+
+def head_transfer_assignment(inst: Instance, s: int, td: TimeData) -> tuple[float, float]:
+    """(cheapest total transfer into the block heads of skill s, the same by cheapest arcs).
+
+    Every block (a chain on s, done by one agent without a break) is entered once, either
+    from an agent's initial task or from the tail of another block, and every tail and every
+    initial task is left at most once: the cheapest such entry costs form an assignment
+    problem (heads to tails and agents), solved exactly; the second number is the sum of each
+    head's cheapest entry alone (what :class:`SkillLoad` counts). Both are lower bounds on the
+    agents' total transfer time into the heads.
+    """
+    if not len(blocks(inst, s)) or not len(inst.agents_of_skill[s]):
+        return 0.0, 0.0
+    blks, cost = _head_entry_costs(inst, s, td)
+    nb = len(blks)
+    greedy = float(np.where(np.isfinite(cost[:nb]), cost[:nb], np.inf).min(axis=1).sum())
+    if not np.isfinite(greedy):
+        return 0.0, 0.0
+    best = _assignment_min(cost)
+    return (greedy, greedy) if best is None else (best, greedy)
 
 
 def cmax_bounds(inst: Instance) -> dict[str, float]:
@@ -352,44 +366,18 @@ def entry_excess(inst: Instance, ld: SkillLoad, td: TimeData) -> float:
     its tasks end at least d_J later than with p_J from the same departure; so a block bound
     on sum k_J C_J with lengths p_J, plus this excess, is a lower bound too.
     """
-    from ortools.graph.python import linear_sum_assignment
-
     s = ld.skill
-    blks = blocks(inst, s)
-    ags = inst.agents_of_skill[s].tolist()
-    nb, m = len(blks), len(ags)
-    if nb < 1 or not m:
+    if not len(blocks(inst, s)) or not len(inst.agents_of_skill[s]):
         return 0.0
+    blks, cost = _head_entry_costs(inst, s, td)
     pos = {int(t): k for k, t in enumerate(ld.tasks.tolist())}
-    tails_ = [b[-1] for b in blks]
-    scale = 1000.0
-    cost = np.full((nb + m, nb + m), np.inf)
     for i, blk in enumerate(blks):
-        h = blk[0]
-        cheapest = float(ld.busy[pos[h]] - td.duration[h])
-        k = float(len(blk))
-        bound_to = [a for a in ags if inst.next_task[a] == h]
-        for j, a in enumerate(ags):
-            if (bound_to and a not in bound_to) or (
-                    inst.next_task[a] >= 0 and inst.next_task[a] != h):
-                continue
-            cost[i, nb + j] = k * max(float(td.init[a, h]) - cheapest, 0.0)
-        if not bound_to:
-            for j, t in enumerate(tails_):
-                if j != i:
-                    cost[i, j] = k * max(min(float(td.trans[a][t, h]) for a in ags) - cheapest,
-                                         0.0)
-    cost[nb:, :] = 0.0  # unused tails and initial tasks
-    fin = np.isfinite(cost)
-    if not fin[:nb].any(axis=1).all():
+        cheapest = float(ld.busy[pos[blk[0]]] - td.duration[blk[0]])
+        cost[i] = len(blk) * np.maximum(cost[i] - cheapest, 0.0)
+    if not np.isfinite(cost[:len(blks)]).any(axis=1).all():
         return 0.0
-    ap = linear_sum_assignment.SimpleLinearSumAssignment()
-    rows, cols = np.nonzero(fin)
-    ap.add_arcs_with_cost(rows.tolist(), cols.tolist(),
-                          np.floor(cost[rows, cols] * scale).astype(np.int64).tolist())
-    if ap.solve() != ap.OPTIMAL:
-        return 0.0
-    return max(float(ap.optimal_cost()) / scale, 0.0)
+    best = _assignment_min(cost)
+    return 0.0 if best is None else best
 
 
 ROUTE_MAX_BLOCKS = 13  # the exact block-routing bound runs up to this many blocks (2^n n^2)

@@ -60,10 +60,11 @@ PRESOLVE_MAX_ARCS = 10_000
 # C_max: CP-SAT's full-problem workers when ``params`` names none, and the least number of
 # threads that runs both. Propagation without a linear relaxation (``no_lp``) proves the
 # data-center instances: C_max at 10-12 tickets (2/2/1/1) on every seed in seconds, where the
-# default portfolio on 2 workers (LP-based search first) leaves 4 of 6 unproven at 11-12 tickets;
-# the LP-based search (``default_lp``) proves the TSP-like ones (TSPLIB tours up to 29 nodes),
-# which ``no_lp`` alone leaves open. On 2 workers CP-SAT runs only the first full-problem
-# subsolver, so C_max gets one more thread (reports/exact-scaling.md, reports/external.md).
+# default portfolio on 2 workers (LP-based search first) left 4 of 6 unproven at 11-12 tickets
+# (the rows of reports/exact-scaling.md before this setting, commit 366799d); the LP-based
+# search (``default_lp``) proves the TSP-like ones (TSPLIB tours up to 29 nodes), which
+# ``no_lp`` alone left open in a trial run of the external study (not kept). On 2 workers
+# CP-SAT runs only the first full-problem subsolver, so C_max gets one more thread.
 CMAX_SUBSOLVERS = ("no_lp", "default_lp")
 CMAX_MIN_WORKERS = 3
 FLOW_MAX_ARCS = 20_000  # csum flow rows (one integer variable per arc) up to this many arcs
