@@ -9,7 +9,7 @@ import torch
 from matap.instance import Instance
 
 from .env import BatchedEnv
-from .features import observe, tt_features
+from .features import Obs, observe, tt_features
 from .model import MASKED, PolicyNet, agent_log_probs
 from .rng import SKILL_STRIDE, STREAM_AGENT, STREAM_IDS, STREAM_TASK, gumbel, row_keys, uniform
 
@@ -31,7 +31,7 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
               greedy: bool = True, seed: int = 0, key_offset: int = 0,
               reencode: int | None = None, device: str | torch.device = "cpu",
               temperature: float = 1.0, nondelay: bool = False,
-              agent_rule: str | None = None) -> BatchedEnv:
+              agent_rule: str | None = None, lazy: bool = True) -> BatchedEnv:
     """Build one plan per row (``repeat`` rows per instance) with ``model``; returns the
     finished env (``env.plans()``, ``env.objective(...)``).
 
@@ -44,6 +44,12 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     ``agent_rule``: who picks the agents, ``model`` (the agent head) or ``join``
     (:meth:`BatchedEnv.join_agents`, the agents of the ``-nd`` rules); None: the network's
     configuration (``ModelConfig.agents``).
+
+    ``lazy`` (with the ``join`` rule): a scheduled backbone pass runs only on the rows that
+    have a real choice (two or more allowed tasks) before the next one, when the first such
+    choice comes; the embeddings a choice reads are those of the same pass as with ``lazy``
+    False, so the plans are the same (``tests/test_learned_inference.py``), in less time
+    where many choices are forced (about 60 % of the non-delay steps at 200 tickets).
 
     ``nondelay``: the task is chosen only among the valid tasks whose earliest start (with the
     allowed agent that starts it earliest on every required skill,
@@ -66,12 +72,19 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     t_idx = torch.arange(env.T, device=dv)
     a_idx = torch.arange(env.A, device=dv)
     sa_idx = (torch.arange(env.S, device=dv)[:, None] * SKILL_STRIDE + a_idx[None, :]).view(-1)
+    # lazy passes: with the join rule the network only ranks tasks, so a row whose choice is
+    # forced (one task allowed) never reads its embeddings; a scheduled pass is run, on the
+    # rows that need it, the first time one of them has a real choice (same inputs, so the
+    # same plans as running every scheduled pass at once)
+    lazy = lazy and agent_rule == "join"
     step = 0
     ht = ha = None
+    pend = None  # (observation, ids) of the last scheduled pass
+    fresh = None  # (B,) rows whose embeddings are those of that pass
     with torch.inference_mode():
         cache = model.tt_cache(tt)
         while not env.all_done:
-            enc = step % k == 0 or ht is None
+            enc = step % k == 0 or pend is None
             # the agent-task features: only for a backbone pass
             obs = observe(env, at=enc, version=model.cfg.features)
             if enc:
@@ -79,9 +92,22 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
                 if model.cfg.random_ids:
                     ids = (uniform(keys, step, STREAM_IDS, 2 * t_idx),
                            uniform(keys, step, STREAM_IDS, 2 * a_idx + 1))
-                ht, ha = model.encode(obs, tt, env.inst_of, cache=cache, ids=ids)
-            tl = model.task_logits(ht, obs)
+                pend = (obs, ids)
+                fresh = torch.zeros(env.B, dtype=torch.bool, device=dv)
+                if ht is None:
+                    ht = torch.zeros(env.B, env.T, model.cfg.dim, device=dv)
             ok = nondelay_set(env, obs.valid, obs.est) if nondelay else obs.valid
+            need = ~fresh & ((ok.sum(1) > 1) if lazy else torch.ones_like(fresh))
+            if bool(need.any()):
+                rows = None if bool(need.all()) else need.nonzero().squeeze(1)
+                ht_r, ha_r = _encode_rows(model, pend, tt, env.inst_of, cache, rows)
+                if rows is None:
+                    ht, ha = ht_r, ha_r
+                else:
+                    ht[rows] = ht_r
+                    ha = ha_r if ha is None else ha  # (unused by the join rule)
+                fresh |= need
+            tl = model.task_logits(ht, obs)
             if nondelay:
                 tl = tl.masked_fill(~ok, MASKED)
             if greedy:
@@ -104,3 +130,17 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
             env.step(t, agents)
             step += 1
     return env
+
+
+def _encode_rows(model: PolicyNet, pend: tuple, tt_static: torch.Tensor, inst_of: torch.Tensor,
+                 cache: tuple, rows: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The backbone pass of the observation and ids ``pend`` on ``rows`` only (None: every
+    row): each row's embeddings depend on that row's inputs alone."""
+    obs, ids = pend
+    if rows is None:
+        return model.encode(obs, tt_static, inst_of, cache=cache, ids=ids)
+    sub = Obs(obs.task_x[rows], obs.agent_x[rows], obs.at_x[rows], obs.task_mask[rows],
+              obs.agent_mask[rows], obs.valid[rows], None,
+              None if obs.est is None else obs.est[rows], obs.version)
+    ids_r = None if ids is None else (ids[0][rows], ids[1][rows])
+    return model.encode(sub, tt_static, inst_of[rows], cache=cache, ids=ids_r)

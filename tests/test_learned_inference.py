@@ -126,19 +126,15 @@ def _seqs(results) -> list[list[list[int]]]:
     return [[[int(t) for t in q] for q in r.plan.sequences] for r in results]
 
 
-@pytest.mark.parametrize("objective", ["csum", "cmax"])
-def test_plans_do_not_depend_on_the_batch(objective: str) -> None:
-    """A plan is a function of (instance, seed, checkpoint): batched, one by one, the batch
-    reversed and split into small chunks give exactly the same task/agent sequences, for greedy
-    decoding and for sampling, on random instances of mixed shapes (padding: 2 to 9 tasks, 1
-    to 4 agents per skill, chains on one or several skills, initial ``next``, agent-specific
-    transfers, integer times with ties) and data-center instances of several sizes."""
+def _mixed_instances(seed: int) -> list:
+    """8 random instances of mixed shapes (2 to 9 tasks, 1 to 4 agents per skill, chains on one
+    or several skills) with a feasible plan, and 3 data-center instances, shuffled."""
     import random
 
     from matap.mdp import FeasibilityUnknown, InfeasibleInstance, State
     from matap.randgen import random_instance
 
-    rnd = random.Random(1234)
+    rnd = random.Random(seed)
     insts = []
     while len(insts) < 8:
         inst = random_instance(rnd.randrange(10**6), n_tasks=(2, 9), n_skills=4,
@@ -152,6 +148,17 @@ def test_plans_do_not_depend_on_the_batch(objective: str) -> None:
         (3, {"DR": 2, "HW": 1, "WR": 1, "WS": 1}), (8, None), (5, {"DR": 4, "HW": 3, "WR": 2,
                                                                      "WS": 1}))]
     rnd.shuffle(insts)
+    return insts
+
+
+@pytest.mark.parametrize("objective", ["csum", "cmax"])
+def test_plans_do_not_depend_on_the_batch(objective: str) -> None:
+    """A plan is a function of (instance, seed, checkpoint): batched, one by one, the batch
+    reversed and split into small chunks give exactly the same task/agent sequences, for greedy
+    decoding and for sampling, on random instances of mixed shapes (padding: 2 to 9 tasks, 1
+    to 4 agents per skill, chains on one or several skills, initial ``next``, agent-specific
+    transfers, integer times with ties) and data-center instances of several sizes."""
+    insts = _mixed_instances(1234)
     for samples in (None, 3):
         kw = dict(samples=samples, seed=7)
         batch = solve_many(insts, objective, **kw)
@@ -263,3 +270,33 @@ def test_nondelay_methods_are_registered_and_batched() -> None:
         assert [r.method for r in one] == [method] * 3
         assert [r.value for r in one] == [r.value for r in many]
         assert all(evaluate(i, r.plan).feasible for i, r in zip(insts, one, strict=True))
+
+
+@pytest.mark.parametrize("objective", ["csum", "cmax"])
+def test_lazy_backbone_passes_give_the_same_plans(objective: str) -> None:
+    """With the ``join`` agent rule the backbone runs only on the rows with a real choice, when
+    the first one comes (``construct(lazy=True)``, the default): the same plans as running every
+    scheduled pass on every row, greedy and sampled, non-delay and not, re-encoding every 1, 2
+    and 3 steps; and batched, one by one and reversed still agree (the rows a lazy pass runs on
+    depend on the batch)."""
+    from matap.learned.rollout import construct
+
+    insts = _mixed_instances(4321) + [generate(30, seed=99)]
+    model = get_model(None, objective, nondelay=True)
+    assert model.cfg.agents == "join"
+
+    def seqs(env) -> list:
+        return [[[int(t) for t in q] for q in p.sequences] for p in env.plans()]
+
+    for nondelay in (True, False):
+        for greedy, k in ((True, 1), (True, 2), (False, 2), (True, 3)):
+            kw = dict(greedy=greedy, nondelay=nondelay, reencode=k, seed=3,
+                      repeat=1 if greedy else 2)
+            eager = seqs(construct(model, insts, lazy=False, **kw))
+            lazy = seqs(construct(model, insts, **kw))
+            assert lazy == eager, (nondelay, greedy, k)
+            alone = [s for i in insts for s in seqs(construct(model, [i], **kw))]
+            rev = seqs(construct(model, insts[::-1], **kw))
+            r = kw["repeat"]
+            rev = [s for j in range(len(insts) - 1, -1, -1) for s in rev[j * r:(j + 1) * r]]
+            assert alone == eager and rev == eager, (nondelay, greedy, k)
