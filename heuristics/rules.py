@@ -255,22 +255,8 @@ def decode_nondelay(state: State, order: Sequence[int] | np.ndarray, choice: str
     order = np.asarray(order, dtype=np.int64)
     rank = np.empty(T, dtype=np.int64)
     rank[order] = np.arange(len(order))
-    cols = np.arange(T)
     of_skill = inst.agents_of_skill
-    req = [inst.required[:, s] for s in range(S)]
-
-    def skill_row(s: int) -> np.ndarray:
-        """Earliest start of every task on skill s (0 where s is not required)."""
-        ag = of_skill[s]
-        fa = ag[state.bound[ag] < 0]
-        m = state.avail[fa].min(axis=0) if len(fa) else np.full(T, np.inf)
-        b = state.bound_at[s]
-        forced = b >= 0
-        if forced.any():
-            m = np.where(forced, state.avail[np.maximum(b, 0), cols], m)
-        return np.where(req[s], m, 0.0)
-
-    E = np.stack([skill_row(s) for s in range(S)]) if S else np.zeros((0, T))
+    E = np.stack([skill_earliest(state, s) for s in range(S)]) if S else np.zeros((0, T))
     deviations = 0
     while not state.done:
         valid = state.valid_tasks()
@@ -294,8 +280,40 @@ def decode_nondelay(state: State, order: Sequence[int] | np.ndarray, choice: str
             agents.append(int(fa[k]))
         state.step(t, agents, check=False)
         for s in inst.task_skills[t].tolist():
-            E[s] = skill_row(s)
+            E[s] = skill_earliest(state, s)
     return deviations
+
+
+def skill_earliest(state: State, s: int) -> np.ndarray:
+    """(T,) the earliest start of every task on skill ``s`` in ``state``: the smallest
+    ``avail`` of a free agent of the skill, the bound agent's where one is bound to the task
+    (0 where the task does not require ``s``; inf where no agent of ``s`` is free)."""
+    inst = state.inst
+    T = inst.n_tasks
+    ag = inst.agents_of_skill[s]
+    fa = ag[state.bound[ag] < 0]
+    m = state.avail[fa].min(axis=0) if len(fa) else np.full(T, np.inf)
+    b = state.bound_at[s]
+    forced = b >= 0
+    if forced.any():
+        m = np.where(forced, state.avail[np.maximum(b, 0), np.arange(T)], m)
+    return np.where(inst.required[:, s], m, 0.0)
+
+
+def nondelay_candidates(state: State, valid: np.ndarray | None = None) -> np.ndarray:
+    """The valid tasks of ``state`` whose earliest start (the max over their skills of
+    :func:`skill_earliest`) is the smallest, within 1e-9: the non-delay set the ``-nd``
+    readings choose from (sorted task indices; empty when no task is valid)."""
+    inst = state.inst
+    if valid is None:
+        valid = state.valid_tasks()
+    if not valid.any():
+        return np.zeros(0, dtype=np.int64)
+    E = np.zeros(inst.n_tasks)
+    for s in range(inst.n_skills):
+        E = np.maximum(E, skill_earliest(state, s))
+    est = np.where(valid, E, np.inf)
+    return np.flatnonzero(est <= est.min() + _TIE)
 
 
 def solve_rule(inst: Instance, objective: str, rule: str, reading: str = "insert",

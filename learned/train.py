@@ -9,7 +9,12 @@ Phase 1, imitation. Training instances are drawn from :mod:`matap.datacenter` wi
 * ``ls``: :func:`matap.heuristics.local_search.solve` (starts from the best of the rules and
   ``greedy``, then local search) with ``--teacher-time`` seconds per instance;
 * ``best+ls``: the best of every constructive method (:data:`CONSTRUCTIVE`: all readings of
-  FCFS/SPT/LPT and ``greedy``) polished by ``ls`` for ``--teacher-time`` seconds.
+  FCFS/SPT/LPT and ``greedy``) polished by ``ls`` for ``--teacher-time`` seconds;
+* ``best-nd``: the best of the non-delay readings ``fcfs-nd``/``spt-nd``/``lpt-nd``;
+* ``sample-nd``: the best of ``best-nd`` and non-delay samples of the ``--init`` policy;
+* ``opt-nd``: ``best-nd``, replaced on small instances (:data:`OPT_ND_MAX_TASKS`) by the best
+  non-delay plan (:func:`matap.heuristics.nd_search.best_nondelay`, the proven optimum on
+  every instance of the ``gaps`` preset), replayed in its own order.
 
 Curriculum: ``tickets`` and ``agents`` may be lists; instance ``i`` of a set gets the shape
 ``i mod len`` of their product (:func:`shape_of`), so one batch mixes sizes and agent counts
@@ -60,7 +65,11 @@ from .rollout import construct, nondelay_set
 TRAIN_SEED0 = 1_000_000
 SELF_SEED0 = 2_000_000
 VAL_SEED0 = 900_000
-TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd")
+TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd")
+#: the ``opt-nd`` teacher searches every non-delay plan of the instances with at most this many
+#: tasks (about 12 tickets), within :data:`OPT_ND_NODES` search nodes; larger ones get ``best-nd``
+OPT_ND_MAX_TASKS = 30
+OPT_ND_NODES = 50_000
 #: the non-delay readings: the ``best-nd`` teacher (plans a non-delay construction can replay)
 ND_READINGS = ("fcfs-nd", "spt-nd", "lpt-nd")
 #: the constructive methods the ``best+ls`` teacher starts from (every reading of the rules)
@@ -113,7 +122,8 @@ def rule_name(objective: str) -> str:
 
 def teacher_plan(inst: Instance, objective: str, teacher: str, time_limit: float,
                  seed: int = 0) -> tuple[Plan, float]:
-    """The teacher's plan and its objective value (the evaluator's)."""
+    """The teacher's plan and its objective value (the evaluator's); every teacher but
+    ``sample-nd`` (which needs a policy: :func:`sample_teacher`)."""
     from matap.heuristics import rules
 
     if teacher == "rule":
@@ -140,6 +150,8 @@ def teacher_plan(inst: Instance, objective: str, teacher: str, time_limit: float
         return plan, evaluate(inst, plan).objective(objective)
     elif teacher == "best-nd":
         return teacher_plan_nd(inst, objective)[:2]
+    elif teacher == "opt-nd":
+        return teacher_plan_opt_nd(inst, objective)[:2]
     else:
         raise ValueError(f"unknown teacher {teacher!r} (known: {', '.join(TEACHERS)})")
     return res.plan, evaluate(inst, res.plan).objective(objective)
@@ -193,6 +205,21 @@ def sample_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
             d.update({"value": evaluate(inst, plan).objective(cfg.objective),
                       "sequences": [list(map(int, q)) for q in plan.sequences], **extra})
             yield d
+
+
+def teacher_plan_opt_nd(inst: Instance, objective: str) -> tuple[Plan, float, dict]:
+    """The ``opt-nd`` teacher: the ``best-nd`` plan (with its rule to follow) or, on an
+    instance of at most :data:`OPT_ND_MAX_TASKS` tasks, the best non-delay plan found by the
+    search when it is better (with its construction order); the value is the evaluator's."""
+    from matap.heuristics.nd_search import best_nondelay
+
+    plan, val, follow = teacher_plan_nd(inst, objective)
+    extra: dict = {"follow": follow}
+    if inst.n_tasks <= OPT_ND_MAX_TASKS:
+        r = best_nondelay(inst, objective, node_limit=OPT_ND_NODES)
+        if r.value < val - 1e-9:
+            plan, val, extra = r.plan, r.value, {"order": r.order, "complete": r.complete}
+    return plan, val, extra
 
 
 def fcfs_value(inst: Instance, objective: str) -> float:
@@ -581,16 +608,17 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         with data_path.open("a") as f:
             for s in tqdm(todo, desc="teacher", disable=not progress):
                 inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
-                follow = None
+                extra: dict = {}
                 if cfg.teacher == "best-nd":
                     plan, val, follow = teacher_plan_nd(inst, cfg.objective)
+                    extra = {"follow": follow}
+                elif cfg.teacher == "opt-nd":
+                    plan, val, extra = teacher_plan_opt_nd(inst, cfg.objective)
                 else:
                     plan, val = teacher_plan(inst, cfg.objective, cfg.teacher,
                                              cfg.teacher_time, s)
                 d = {"seed": s, "value": val, "fcfs": fcfs_value(inst, cfg.objective),
-                     "sequences": [list(map(int, q)) for q in plan.sequences]}
-                if follow is not None:
-                    d["follow"] = follow
+                     "sequences": [list(map(int, q)) for q in plan.sequences], **extra}
                 done[s] = d
                 f.write(json.dumps(d) + "\n")
                 f.flush()

@@ -365,3 +365,53 @@ def test_sample_teacher_is_no_worse_than_best_nd_and_replays_in_its_order(tmp_pa
                       model_overrides={"features": 2, "agents": "join"}),
                  tmp_path / "run", progress=False)
     assert load_model(path)[0].cfg.agents == "join"
+
+
+def test_opt_nd_teacher_is_the_best_nondelay_plan_and_replays_in_its_order(tmp_path) -> None:
+    """``opt-nd``: on small instances the best non-delay plan (the search's value, never worse
+    than ``best-nd``, better on some), replayed with ``follow`` in its own construction order
+    inside the non-delay set, rebuilds it exactly with the plan's agents; above the size limit
+    it is ``best-nd``; a whole run with that teacher trains."""
+    from matap.heuristics.nd_search import best_nondelay
+    from matap.learned.rollout import nondelay_set
+    from matap.learned.train import (
+        OPT_ND_MAX_TASKS,
+        first_in_order,
+        follow_order,
+        teacher_plan_nd,
+        teacher_plan_opt_nd,
+    )
+
+    insts = [generate(n, agents=AG, seed=s) for n, s in ((4, 11), (5, 12), (6, 13), (6, 14))]
+    data, better = [], 0
+    for inst in insts:
+        plan, val, extra = teacher_plan_opt_nd(inst, "csum")
+        base = teacher_plan_nd(inst, "csum")[1]
+        assert val == pytest.approx(best_nondelay(inst, "csum").value) and val <= base + 1e-9
+        assert val == pytest.approx(evaluate(inst, plan).csum)
+        better += val < base - 1e-9
+        data.append((plan, extra))
+    assert better >= 1  # the search finds plans the rules miss
+    env = BatchedEnv(insts)
+    plans = [p for p, _ in data]
+    tgt = PlanTargets(env, plans)
+    order = follow_order(env, [e.get("follow", e.get("order")) for _, e in data])
+    while not env.all_done:
+        valid = env.valid_tasks()
+        cons = first_in_order(env, tgt.consistent(valid) & nondelay_set(env, valid), order)
+        live = ~env.done
+        assert bool(cons[live].any(1).all())
+        t = cons.float().argmax(dim=1)
+        assert torch.equal(tgt.agents(t)[live], env.join_agents(t)[live])
+        env.step(t, tgt.agents(t))
+        tgt.advance(t, live)
+    assert [[list(a) for a in p.sequences] for p in env.plans()] == \
+        [[list(a) for a in q.sequences] for q in plans]
+    big = generate(14, seed=3)
+    assert big.n_tasks > OPT_ND_MAX_TASKS
+    assert teacher_plan_opt_nd(big, "cmax")[1] == pytest.approx(teacher_plan_nd(big, "cmax")[1])
+    path = train(_cfg(objective="csum", tickets=4, teacher="opt-nd", nondelay=True, follow=True,
+                      model_overrides={"features": 2, "agents": "join"}), tmp_path / "run",
+                 progress=False)
+    rows = list(csv.DictReader((tmp_path / "run" / "log.csv").open()))
+    assert load_model(path)[1]["train_config"]["teacher"] == "opt-nd" and rows

@@ -21,7 +21,8 @@ self-improvement 2,000,000+, validation 900,000+):
 
 ``--compare DIR`` instead compares the policy of ``DIR/<objective>.pt`` with the shipped one on
 the main set (paired: mean change against FCFS of each, the mean paired difference and its
-standard error); the shipping rule of ``learned/checkpoints/MODEL_CARD.md``.
+standard error) and, unless ``--no-gaps``, the mean gaps of both to the CP-SAT optimum on the
+``gaps`` preset (``--cpsat-time``); the shipping rule of ``learned/checkpoints/MODEL_CARD.md``.
 
 Usage: ``python -m matap.bench.studies.eval_policy [--n 64] [--n-ls 16] [--n-gen 16]
 [--checkpoint-dir D]``; ``--report-from reports/policy.json`` rewrites the report from stored
@@ -104,13 +105,8 @@ def evaluate_set(insts, objective: str, checkpoint=None, methods=CONSTRUCTIVE) -
 def gaps_section(objectives: list[str], checkpoint_dir: str | None, cpsat_time: float) -> dict:
     """Policy and best constructive method against the CP-SAT optimum on the ``gaps`` preset."""
     from matap import methods as registry
-    from matap.bench.presets import gaps
-    from matap.instance import Instance
 
-    insts = []
-    cache = ROOT / "out" / "instances"
-    for part in gaps().parts:
-        insts += [Instance.load(p) for p in part.instances.generate(cache)]
+    insts = _gaps_instances()
     out = {"n": len(insts)}
     for obj in objectives:
         ck = _ck(checkpoint_dir, obj)
@@ -137,8 +133,10 @@ def _ck(checkpoint_dir: str | None, obj: str):
     return None if checkpoint_dir is None else str(Path(checkpoint_dir) / f"{obj}.pt")
 
 
-def compare(dir_: str, n: int, objectives: list[str]) -> dict:
-    """The policy of ``dir_`` against the shipped one, paired, on the main set."""
+def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None = None) -> dict:
+    """The policy of ``dir_`` against the shipped one, paired, on the main set; with
+    ``cpsat_time``, also both policies' mean gaps to the CP-SAT optimum on the ``gaps``
+    preset (the instances CP-SAT proves within that limit)."""
     insts = _instances(n, 40, DEFAULT)
     out = {}
     for obj in objectives:
@@ -150,7 +148,32 @@ def compare(dir_: str, n: int, objectives: list[str]) -> dict:
                     "diff": float(d.mean()), "se": float(d.std(ddof=1) / np.sqrt(len(d))),
                     "n": n}
         print(obj, json.dumps(out[obj]), flush=True)
+    if cpsat_time:
+        from matap import methods as registry
+
+        small = _gaps_instances()
+        for obj in objectives:
+            opt = [registry.solve("cpsat", i, obj, time_limit=cpsat_time) for i in small]
+            proven = [k for k, r in enumerate(opt) if str(r.status) == "optimal"]
+            row = {"proven": len(proven), "n": len(small)}
+            for who, ck in (("shipped", None), ("candidate", _ck(dir_, obj))):
+                v, _ = _policy(small, obj, None, ck)
+                row[who] = float(np.mean([100 * (v[k] / opt[k].value - 1) for k in proven]))
+            out[obj]["gaps"] = row
+            print("gaps", obj, json.dumps(row), flush=True)
     return out
+
+
+def _gaps_instances() -> list:
+    """The instances of the ``gaps`` preset (2-6 tickets, 2/2/1/1 agents), cached under out/."""
+    from matap.bench.presets import gaps
+    from matap.instance import Instance
+
+    insts = []
+    cache = ROOT / "out" / "instances"
+    for part in gaps().parts:
+        insts += [Instance.load(p) for p in part.instances.generate(cache)]
+    return insts
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -190,7 +213,8 @@ def main(argv: list[str] | None = None) -> int:
     DECODING["nondelay"] = args.decoding == "nondelay"
     objectives = args.objectives.split(",")
     if args.compare:
-        res = compare(args.compare, args.n, objectives)
+        res = compare(args.compare, args.n, objectives,
+                      None if args.no_gaps else args.cpsat_time)
         if args.out != str(REPORT):  # the comparison goes to stdout; JSON only where asked
             Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
         return 0
@@ -233,6 +257,8 @@ def main(argv: list[str] | None = None) -> int:
             f = _values("fcfs", insts, obj)[0]
             results["teachers"][obj] = {}
             for tch in TEACHERS:
+                if tch == "sample-nd":  # needs a policy to sample (train.sample_teacher)
+                    continue
                 t0 = time.perf_counter()
                 v = np.array([teacher_plan(i, obj, tch, args.teacher_time)[1] for i in insts])
                 results["teachers"][obj][tch] = {"change_pct": _change(v, f),

@@ -19,8 +19,11 @@
 Seeds 5,200,000+ (never used in training). Torch threads: 1 (``$MATAP_TORCH_THREADS``). On
 the shared 2-core CPU the figures are pessimistic; the load average is reported.
 
+``--decoding nondelay`` measures ``policy-nd`` (its checkpoints, the non-delay mask, lazy
+backbone passes) in sections 1-4 instead of ``policy``; section 5 is for ``policy`` only.
+
 Usage: ``python bench/studies/policy_timing.py [--n 64] [--n-single 8] [--n-large 2]
-[--profile] [--ab REV] [--quality 8 --quality-k 2,4]``.
+[--profile] [--ab REV] [--quality 8 --quality-k 2,4] [--decoding nondelay --out F]``.
 """
 
 from __future__ import annotations
@@ -36,6 +39,13 @@ ROOT = Path(__file__).resolve().parents[2]
 REPORT = ROOT / "reports" / "policy-timing.md"
 SEED0 = 5_200_000
 AGENTS = {"DR": 8, "HW": 8, "WR": 3, "WS": 2}
+#: the decoding of every policy run (``--decoding``; ``nondelay``: ``policy-nd``, whose
+#: checkpoints pick agents by the join rule, so its backbone passes are lazy)
+DECODING = {"nondelay": False}
+
+
+def _method() -> str:
+    return "policy-nd" if DECODING["nondelay"] else "policy"
 
 
 def _instances(n: int, tickets: int, offset: int = 0) -> dict:
@@ -51,7 +61,7 @@ def bench_runner(insts: dict, objective: str, n_single: int) -> dict:
     them one job at a time."""
     from matap.bench.runner import Job, Runner, run_job
 
-    jobs = [Job(name, "policy", objective) for name in insts]
+    jobs = [Job(name, _method(), objective) for name in insts]
     with tempfile.TemporaryDirectory() as d:
         t0, c0 = time.perf_counter(), time.process_time()
         rows = Runner(Path(d), progress=False).run(jobs, insts)
@@ -73,7 +83,7 @@ def scaling(tickets: int, n: int) -> dict:
 
     insts = list(_instances(n, tickets, offset=10_000).values())
     t0, c0 = time.perf_counter(), time.process_time()
-    solve_many(insts, "cmax")
+    solve_many(insts, "cmax", nondelay=DECODING["nondelay"])
     dt, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {"tickets": tickets, "n": n, "tasks": statistics.mean(i.n_tasks for i in insts),
             "per_instance_s": dt / n, "cpu_per_instance_s": cpu / n}
@@ -93,7 +103,8 @@ def reencode_quality(n: int, ks: list[int | None], tickets: int = 200) -> dict:
         rows = {}
         for k in ks:
             t0, c0 = time.perf_counter(), time.process_time()
-            vals = [r.value for r in solve_many(insts, obj, reencode=k)]
+            vals = [r.value for r in solve_many(insts, obj, reencode=k,
+                                                nondelay=DECODING["nondelay"])]
             rows[str(k)] = {"values": vals, "wall_per_instance_s": (time.perf_counter() - t0) / n,
                             "cpu_per_instance_s": (time.process_time() - c0) / n}
             print(obj, k, rows[str(k)], flush=True)
@@ -137,7 +148,7 @@ def profile_breakdown(tickets: int = 200, objective: str = "cmax") -> dict:
     pr = cProfile.Profile(time.process_time)
     c0 = time.process_time()
     pr.enable()
-    solve_many([inst], objective)
+    solve_many([inst], objective, nondelay=DECODING["nondelay"])
     pr.disable()
     total = time.process_time() - c0
     st = pstats.Stats(pr).stats  # (file, line, name) -> (cc, nc, tt, ct, callers)
@@ -185,10 +196,11 @@ def ab_compare(rev: str, reps: int, n200: int, n40: int) -> dict:
             for _ in range(reps):
                 for who, fn in (("rev", old.solve_many), ("tree", solve_many)):
                     c0 = time.process_time()
+                    kw = {"nondelay": True} if DECODING["nondelay"] else {}
                     if name == "200":
-                        res = [fn([i], obj)[0] for i in insts]
+                        res = [fn([i], obj, **kw)[0] for i in insts]
                     else:
-                        res = fn(insts, obj)
+                        res = fn(insts, obj, **kw)
                     cpu[who].append((time.process_time() - c0) / len(insts))
                     plans[who] = [[[int(x) for x in q] for q in r.plan.sequences] for r in res]
             out["sets"][f"{name}/{obj}"] = {
@@ -217,6 +229,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="compare the learned package of git revision REV with the working "
                          "tree (CPU time, identical plans)")
     ap.add_argument("--ab-reps", type=int, default=3)
+    ap.add_argument("--decoding", choices=("plain", "nondelay"), default="plain",
+                    help="plain: `policy` (default); nondelay: `policy-nd` and its checkpoints")
     ap.add_argument("--out", default=str(REPORT))
     ap.add_argument("--report-from", metavar="JSON", default=None,
                     help="rewrite the report from a stored run (its .json) without measuring")
@@ -227,14 +241,17 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
+    DECODING["nondelay"] = args.decoding == "nondelay"
     from matap.datacenter import generate
     from matap.learned.inference import solve_many
 
     res: dict = {"command": command_line(None if argv is None else
                                          ["python", "bench/studies/policy_timing.py", *argv]),
-                 "load_start": load_average(), "bench": {}, "scaling": []}
+                 "load_start": load_average(), "bench": {}, "scaling": [],
+                 "method": _method()}
     for obj in ("csum", "cmax"):
-        solve_many([generate(3, seed=1)], obj)  # model load outside the timed part
+        # model load outside the timed part
+        solve_many([generate(3, seed=1)], obj, nondelay=DECODING["nondelay"])
     insts = _instances(args.n, 40)
     for obj in ("csum", "cmax"):
         res["bench"][obj] = bench_runner(insts, obj, args.n_single)
@@ -247,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         print(res["profile"], flush=True)
     if args.ab:
         res["ab"] = ab_compare(args.ab, args.ab_reps, 2, 8)
-    if args.quality:
+    if args.quality and not DECODING["nondelay"]:
         res["quality"] = reencode_quality(args.quality, [int(k) for k in args.quality_k.split(",")])
     res["load_end"] = load_average()
     res["machine"] = machine_line()
@@ -262,7 +279,9 @@ def write_report(res: dict, path: Path) -> None:
     def load(x):
         return "n/a" if not x else f"{x[0]:.1f}"
 
-    L = [*report_header("Learned policy: time through `matap bench` and scaling", res["command"],
+    method = res.get("method", "policy")
+    L = [*report_header(f"Learned policy (`{method}`): time through `matap bench` and scaling",
+                        res["command"],
                         machine=res["machine"],
                         note=f"Protocol: the module's docstring. 1 torch thread; 1-minute load "
                              f"average {load(res['load_start'])} at the start, "
@@ -285,7 +304,7 @@ def write_report(res: dict, path: Path) -> None:
                  f"{r['row_time_s']:.3f} | {single} | {ok} |")
     L += ["", "The rows' `time_s` add up to the batches' wall time (model loading, the safe-mode "
           "checks and the evaluator included); the run's wall time adds writing the rows and "
-          "plans.", "", "## Scaling (greedy decoding, batched)", "",
+          "plans.", "", f"## Scaling (`{method}`: greedy decoding, batched)", "",
           "| tickets | mean tasks | instances | wall s per instance | CPU s per instance | "
           "target |", "| ---: | ---: | ---: | ---: | ---: | --- |"]
     for r in res["scaling"]:

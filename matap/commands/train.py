@@ -9,7 +9,7 @@ ORDER = 80
 
 #: ``matap.learned.train.TEACHERS`` (repeated here so that a bad flag fails before torch loads;
 #: ``tests/test_learned_train.py`` checks that the two agree)
-TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd")
+TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd")
 
 
 def add_arguments(p) -> None:
@@ -43,7 +43,8 @@ def add_arguments(p) -> None:
                         "the checkpoints shipped before the calibration)")
     p.add_argument("--teacher", default="ls",
                    help="rule, rules, rules+ls, ls, best+ls, best-nd, sample-nd (the best of best-nd "
-                        "and --samples non-delay samples of the --init policy; default ls)")
+                        "and --samples non-delay samples of the --init policy), opt-nd (best-nd, "
+                        "and on small instances the best non-delay plan; default ls)")
     p.add_argument("--teacher-time", type=float, default=0.25, help="seconds of ls per instance")
     p.add_argument("--instances", type=int, default=400, help="imitation instances")
     p.add_argument("--epochs", type=float, default=4.0)
@@ -142,8 +143,9 @@ def run(args) -> int:
         raise MatapInputError(f"--device: must be cpu or cuda (when present), got {device!r}")
     from matap.jsonio import check_output_path
 
-    if args.follow and not (args.nondelay and args.teacher in ("best-nd", "sample-nd")):
-        raise MatapInputError("--follow: needs --nondelay and --teacher best-nd or sample-nd")
+    if args.follow and not (args.nondelay and args.teacher in ("best-nd", "sample-nd", "opt-nd")):
+        raise MatapInputError("--follow: needs --nondelay and --teacher best-nd, sample-nd or "
+                              "opt-nd")
     if args.teacher == "sample-nd" and not (args.nondelay and args.follow and args.init):
         raise MatapInputError("--teacher sample-nd: needs --nondelay --follow --init CKPT")
     check_output_path(out / "last.pt")  # under a file, not writable: one line, before training
