@@ -11,7 +11,8 @@ Phase 1, imitation. Training instances are drawn from :mod:`matap.datacenter` wi
 * ``best+ls``: the best of every constructive method (:data:`CONSTRUCTIVE`: all readings of
   FCFS/SPT/LPT and ``greedy``) polished by ``ls`` for ``--teacher-time`` seconds;
 * ``best-nd``: the best of the non-delay readings ``fcfs-nd``/``spt-nd``/``lpt-nd``;
-* ``sample-nd``: the best of ``best-nd`` and non-delay samples of the ``--init`` policy;
+* ``sample-nd``: the best of ``opt-nd``, the greedy plan and non-delay samples of the
+  ``--init`` policy;
 * ``opt-nd``: ``best-nd``, replaced on small instances (:data:`OPT_ND_MAX_TASKS`) by the best
   non-delay plan (:func:`matap.heuristics.nd_search.best_nondelay`, the proven optimum on
   every instance of the ``gaps`` preset), replayed in its own order.
@@ -174,7 +175,8 @@ FOLLOW_COLUMN = {"fcfs": 1, "spt": 2, "lpt": 3}
 
 def sample_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
                    progress: bool = False, chunk: int = 16):
-    """The ``sample-nd`` teacher's data: per instance the best of the ``best-nd`` plan, the
+    """The ``sample-nd`` teacher's data: per instance the best of the ``opt-nd`` plan
+    (:func:`teacher_plan_opt_nd`: ``best-nd``, or on small instances the best non-delay plan), the
     greedy non-delay plan of ``model`` and ``cfg.samples`` non-delay samples at
     ``cfg.temperature`` (seeded by the instance seed); a rule plan carries ``follow`` (its
     rule), a policy plan ``order`` (the tasks in the order its construction took them), so
@@ -194,10 +196,10 @@ def sample_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
         sv = samp.objective(cfg.objective).view(len(insts), K).cpu().numpy()
         gp, sp = greedy.plans(), samp.plans()
         for j, (s, inst) in enumerate(zip(ss, insts, strict=True)):
-            plan, val, follow = teacher_plan_nd(inst, cfg.objective)
+            plan, val, first = teacher_plan_opt_nd(inst, cfg.objective)
             d = {"seed": s, "fcfs": fcfs_value(inst, cfg.objective)}
             k = int(sv[j].argmin())
-            cands = [(val, plan, {"follow": follow}),
+            cands = [(val, plan, first),
                      (float(gv[j]), gp[j], {"order": [t for t, _ in greedy.actions(j)]}),
                      (float(sv[j, k]), sp[j * K + k],
                       {"order": [t for t, _ in samp.actions(j * K + k)]})]

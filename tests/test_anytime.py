@@ -190,6 +190,14 @@ def test_study_writes_rows_resumes_without_recomputing_and_reports(tmp_path, mon
     assert anytime.main(argv) == 0  # every row stored: nothing runs, the report is rewritten
     assert (out / "results.csv").read_text() == before
     assert png.exists()
+    # the report divides by the library's best known value as it is now, not as it was when
+    # the rows ran (here a best known value twice the optimum: cpsat's value is 0.5 of it)
+    (d / "bks.csv").write_text("instance,objective,value,bound,status,method,time_s,date\n"
+                               f"tiny,cmax,{2 * opt!r},,open,ls,0,2026-12-17\n")
+    assert anytime.main(argv) == 0
+    assert "| cpsat | 1 |" in (out / "report.md").read_text()
+    assert "0.5000" in (out / "report.md").read_text()
+    assert (out / "results.csv").read_text() == before
     # --redo METHOD:OBJECTIVE runs those rows again, and only those
     ran = []
     monkeypatch.setattr(anytime, "run_one", lambda *a, **k: ran.append(a) or real_run(*a, **k))

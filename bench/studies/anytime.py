@@ -135,11 +135,19 @@ def step_at(points: Sequence[Sequence[float | None]], times: Sequence[float], co
     return out
 
 
-def references(rows: Sequence[dict[str, str]]) -> dict[tuple[str, str], tuple[float, str]]:
+def references(rows: Sequence[dict[str, str]],
+               current: dict[tuple[str, str], float] | None = None
+               ) -> dict[tuple[str, str], tuple[float, str]]:
     """(instance, objective) -> (reference value, source): matap-lib's best known, else the best
-    value of the study's rows."""
+    value of the study's rows. ``current``: the library's best known values now (its
+    ``bks.csv`` when the report is written), preferred to the one a row stored when it ran
+    (the library may have improved since)."""
     ref: dict[tuple[str, str], tuple[float, str]] = {}
+    for k, v in (current or {}).items():
+        ref[k] = (float(v), "bks")
     for r in rows:
+        if (r["instance"], r["objective"]) in ref:
+            continue
         k = (r["instance"], r["objective"])
         b = _f(r["bks"])
         if b is not None:
@@ -258,11 +266,13 @@ def _fixed_bound(row: dict[str, str]) -> bool:
 
 def write_report(rows: Sequence[dict[str, str]], out: Path, *, command: str, note: str,
                  methods: Sequence[str], objectives: Sequence[str], limit: float,
-                 workers: int, niceness: int | None = None) -> Path:
-    """``OUT/report.md`` and one chart per objective from the stored rows."""
+                 workers: int, niceness: int | None = None,
+                 bks: dict[tuple[str, str], float] | None = None) -> Path:
+    """``OUT/report.md`` and one chart per objective from the stored rows; ``bks``: the
+    library's best known values now (:func:`references`)."""
     from matap.bench.header import report_header
 
-    ref = references(rows)
+    ref = references(rows, bks)
     cps = checkpoints(limit)
     lines = report_header("Anytime: best value and bound against time", command)
     if note:
@@ -280,8 +290,9 @@ def write_report(rows: Sequence[dict[str, str]], out: Path, *, command: str, not
         "combinatorial bound of `formulations/bounds.py` throughout; `ls`: none). Time counts "
         "from the start of the method's call, the start heuristics and the model building "
         "included: `lns` has no incumbent until its `ls` start (a fifth of the limit) has "
-        "ended. Both are divided by the instance's best known value (matap-lib `bks.csv`; "
-        "below 1: better than the library's best known) and averaged over the instances.",
+        "ended. Both are divided by the instance's best known value (matap-lib `bks.csv` as it "
+        "is when the report is written, which may be better than when a row ran; below 1: "
+        "better than the library's best known) and averaged over the instances.",
         "",
         "The library's best known values and bounds: [reports/bks/report.md](../bks/report.md).",
         ""]
@@ -407,9 +418,10 @@ def main(argv: list[str] | None = None) -> int:
         def report() -> Path:
             keep = {(n, o, m) for n, _, _ in found for o in objs for m in meths}
             rows = [r for k, r in store.rows.items() if k in keep]
+            now = {(n, o): v for n, _, best in found for o, v in best.items()}
             return write_report(rows, out, command=command, note=a.note, methods=meths,
                                 objectives=objs, limit=a.time_limit, workers=a.workers,
-                                niceness=_niceness())
+                                niceness=_niceness(), bks=now)
 
         jobs = [(n, path, best, o, m) for n, path, best in found for o in objs for m in meths]
         todo = [j for j in jobs if (j[0], j[3], j[4]) not in store]

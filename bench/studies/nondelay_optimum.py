@@ -1,0 +1,122 @@
+"""How far the best non-delay plan is from the optimum; writes ``reports/nondelay-optimum.md``.
+
+On the instances of the ``gaps`` preset (2-6 tickets, 2/2/1/1 agents, seeds 5000 + 100 x
+tickets + i; ``--sizes`` adds larger sets with the same seed rule),
+per objective: CP-SAT with ``--cpsat-time`` seconds (proven optima where its status is
+``optimal``), :func:`matap.heuristics.nd_search.best_nondelay` (the best plan a non-delay
+construction with the ``join`` agents can build; search nodes and time), the best ``-nd`` rule
+and the shipped ``policy-nd`` (when torch is installed). Gap = 100 (value - optimum) / optimum,
+mean over the proven instances.
+
+Usage: ``python -m matap.bench.studies.nondelay_optimum [--cpsat-time 30] [--count 4]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+REPORT = ROOT / "reports" / "nondelay-optimum.md"
+
+
+def run(count: int, cpsat_time: float, node_limit: int, sizes: list[int]) -> dict:
+    from matap import methods
+    from matap.bench.presets import SMALL_AGENTS, InstanceSet
+    from matap.heuristics.nd_search import best_nondelay
+    from matap.instance import Instance
+
+    insts = []
+    for tickets in sizes:  # the gaps preset's sets (the same seeds) for 2-6 tickets
+        s = InstanceSet(f"gaps-{tickets}t", tickets, SMALL_AGENTS, count, 5000 + 100 * tickets)
+        insts += [Instance.load(p) for p in s.generate(ROOT / "out" / "instances")]
+    try:
+        from matap.learned.inference import solve_many
+    except ImportError:  # pragma: no cover - torch missing
+        solve_many = None
+    out: dict = {"n": len(insts), "objectives": {}}
+    for obj in ("csum", "cmax"):
+        rows = []
+        pol = ([r.value for r in solve_many(insts, obj, nondelay=True)]
+               if solve_many else [None] * len(insts))
+        for inst, pv in zip(insts, pol, strict=True):
+            cp = methods.solve("cpsat", inst, obj, time_limit=cpsat_time)
+            t0 = time.perf_counter()
+            nd = best_nondelay(inst, obj, node_limit=node_limit)
+            dt = time.perf_counter() - t0
+            rule = min(methods.solve(m, inst, obj).value for m in ("fcfs-nd", "spt-nd", "lpt-nd"))
+            rows.append({"instance": inst.name, "tasks": inst.n_tasks,
+                         "optimal": str(cp.status) == "optimal", "cpsat": cp.value,
+                         "nd": nd.value, "nd_complete": nd.complete, "nodes": nd.nodes,
+                         "nd_s": dt, "rule": rule, "policy": pv})
+            print(obj, rows[-1], flush=True)
+        out["objectives"][obj] = rows
+    return out
+
+
+def write_report(res: dict, path: Path, command: str) -> None:
+    from matap.bench.header import machine_line, report_header
+
+    L = [*report_header("The best non-delay plan against the proven optimum", command,
+                        machine=machine_line(),
+                        note="Protocol: the module's docstring (`matap.bench.studies."
+                             "nondelay_optimum`).")]
+    L += ["| objective | instances | proven | best non-delay plan: mean gap % | max gap % | "
+          "equal to the optimum | search complete | max nodes | max s | best -nd rule: mean "
+          "gap % | policy-nd: mean gap % |",
+          "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for obj, rows in res["objectives"].items():
+        pr = [r for r in rows if r["optimal"]]
+
+        def gap(key, pr=pr):
+            g = [100 * (r[key] / r["cpsat"] - 1) for r in pr if r[key] is not None]
+            return g
+
+        g_nd, g_rule, g_pol = gap("nd"), gap("rule"), gap("policy")
+        eq = sum(abs(r["nd"] - r["cpsat"]) <= 1e-6 * max(1.0, r["cpsat"]) for r in pr)
+        pol = f"{statistics.mean(g_pol):.2f}" if g_pol else "-"
+        L.append(f"| {obj} | {len(rows)} | {len(pr)} | {statistics.mean(g_nd):.2f} | "
+                 f"{max(g_nd):.2f} | {eq} of {len(pr)} | "
+                 f"{sum(r['nd_complete'] for r in rows)} of {len(rows)} | "
+                 f"{max(r['nodes'] for r in rows)} | {max(r['nd_s'] for r in rows):.2f} | "
+                 f"{statistics.mean(g_rule):.2f} | {pol} |")
+    L += ["", "Per instance:", "", "| objective | instance | tasks | optimum (CP-SAT) | best "
+          "non-delay | nodes | best -nd rule | policy-nd |",
+          "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for obj, rows in res["objectives"].items():
+        for r in rows:
+            opt = f"{r['cpsat']:.2f}" + ("" if r["optimal"] else " (not proven)")
+            pol = "-" if r["policy"] is None else f"{r['policy']:.2f}"
+            L.append(f"| {obj} | {r['instance']} | {r['tasks']} | {opt} | {r['nd']:.2f} | "
+                     f"{r['nodes']} | {r['rule']:.2f} | {pol} |")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(L) + "\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    from matap.bench.header import study_command
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=4, help="instances per size (gaps preset)")
+    ap.add_argument("--cpsat-time", type=float, default=30.0)
+    ap.add_argument("--node-limit", type=int, default=200_000)
+    ap.add_argument("--sizes", default="2,3,4,5,6",
+                    help="tickets per set (default: the gaps preset's 2-6)")
+    ap.add_argument("--out", default=str(REPORT))
+    args = ap.parse_args(argv)
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+    res = run(args.count, args.cpsat_time, args.node_limit,
+              [int(x) for x in args.sizes.split(",")])
+    write_report(res, Path(args.out), study_command("matap.bench.studies.nondelay_optimum", argv))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
