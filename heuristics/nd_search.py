@@ -13,11 +13,12 @@ pruning never cuts the best plan. Within ``node_limit`` nodes it returns the bes
 plan and says so (``complete``); past it, the best one found, which is never worse than the
 ``-nd`` rule it starts from (the first leaf is always reached).
 
-Measured on the 20 instances of the ``gaps`` preset (2-6 tickets, 2/2/1/1 agents, at most
-5,400 nodes, 0.5 s each): the best non-delay plan equals CP-SAT's proven optimum on every
-instance, both objectives. The non-delay plans are a subset, so this is no theorem (on other
-instances the optimum may need a delay); ``tests/test_nd_search.py`` checks the search against
-the enumeration of every non-delay plan and against the optimum over all plans.
+Measured (``reports/nondelay-optimum.md``, ``python -m matap.bench.studies.nondelay_optimum``):
+on the 20 instances of the ``gaps`` preset (2-6 tickets, 2/2/1/1 agents, at most 5,400 nodes,
+0.5 s each) and the 7-ticket ones the best non-delay plan equals CP-SAT's proven optimum, both
+objectives; at 8 tickets one instance's optimum needs a delay (2.3 % on C_sum). So the
+non-delay plans do not always hold an optimum; ``tests/test_nd_search.py`` checks the search
+against the enumeration of every non-delay plan and against the optimum over all plans.
 
 It is the ``opt-nd`` teacher of :mod:`matap.learned.train`: a target the non-delay policy can
 replay exactly, optimal where the search completes.
