@@ -324,10 +324,7 @@ def test_sample_teacher_is_no_worse_than_best_nd_and_replays_in_its_order(tmp_pa
     every plan replayed with ``follow`` (its rule or its own task order) rebuilds it exactly;
     a whole run with that teacher trains and checkpoints."""
     from matap.learned.model import PolicyNet, make_config
-    from matap.learned.rollout import nondelay_set
     from matap.learned.train import (
-        first_in_order,
-        follow_order,
         make_instances,
         sample_teacher,
         save_checkpoint,
@@ -345,19 +342,7 @@ def test_sample_teacher_is_no_worse_than_best_nd_and_replays_in_its_order(tmp_pa
         assert d["value"] <= teacher_plan_nd(inst, "cmax")[1] + 1e-9
         assert ("follow" in d) != ("order" in d)
     plans = [Plan.from_lists(d["sequences"]) for d in data]
-    env = BatchedEnv(insts)
-    tgt = PlanTargets(env, plans)
-    order = follow_order(env, [d.get("follow", d.get("order")) for d in data])
-    while not env.all_done:
-        valid = env.valid_tasks()
-        cons = first_in_order(env, tgt.consistent(valid) & nondelay_set(env, valid), order)
-        live = ~env.done
-        assert bool(cons[live].any(1).all())
-        t = cons.float().argmax(dim=1)
-        env.step(t, tgt.agents(t))
-        tgt.advance(t, live)
-    assert [[list(a) for a in p.sequences] for p in env.plans()] == \
-        [[list(a) for a in q.sequences] for q in plans]
+    _follow_replay(insts, plans, [d.get("follow", d.get("order")) for d in data])
     init = tmp_path / "init.pt"
     save_checkpoint(init, model, cfg, {"step": 0})
     path = train(_cfg(objective="cmax", tickets=5, teacher="sample-nd", samples=4,
@@ -373,11 +358,8 @@ def test_opt_nd_teacher_is_the_best_nondelay_plan_and_replays_in_its_order(tmp_p
     inside the non-delay set, rebuilds it exactly with the plan's agents; above the size limit
     it is ``best-nd``; a whole run with that teacher trains."""
     from matap.heuristics.nd_search import best_nondelay
-    from matap.learned.rollout import nondelay_set
     from matap.learned.train import (
         OPT_ND_MAX_TASKS,
-        first_in_order,
-        follow_order,
         teacher_plan_nd,
         teacher_plan_opt_nd,
     )
@@ -392,21 +374,8 @@ def test_opt_nd_teacher_is_the_best_nondelay_plan_and_replays_in_its_order(tmp_p
         better += val < base - 1e-9
         data.append((plan, extra))
     assert better >= 1  # the search finds plans the rules miss
-    env = BatchedEnv(insts)
-    plans = [p for p, _ in data]
-    tgt = PlanTargets(env, plans)
-    order = follow_order(env, [e.get("follow", e.get("order")) for _, e in data])
-    while not env.all_done:
-        valid = env.valid_tasks()
-        cons = first_in_order(env, tgt.consistent(valid) & nondelay_set(env, valid), order)
-        live = ~env.done
-        assert bool(cons[live].any(1).all())
-        t = cons.float().argmax(dim=1)
-        assert torch.equal(tgt.agents(t)[live], env.join_agents(t)[live])
-        env.step(t, tgt.agents(t))
-        tgt.advance(t, live)
-    assert [[list(a) for a in p.sequences] for p in env.plans()] == \
-        [[list(a) for a in q.sequences] for q in plans]
+    _follow_replay(insts, [p for p, _ in data], [e.get("follow", e.get("order")) for _, e in data],
+                   join=True)
     big = generate(14, seed=3)
     assert big.n_tasks > OPT_ND_MAX_TASKS
     assert teacher_plan_opt_nd(big, "cmax")[1] == pytest.approx(teacher_plan_nd(big, "cmax")[1])
@@ -415,3 +384,28 @@ def test_opt_nd_teacher_is_the_best_nondelay_plan_and_replays_in_its_order(tmp_p
                  progress=False)
     rows = list(csv.DictReader((tmp_path / "run" / "log.csv").open()))
     assert load_model(path)[1]["train_config"]["teacher"] == "opt-nd" and rows
+
+
+def _follow_replay(insts, plans, follow, join: bool = False) -> None:
+    """Replay ``plans`` with ``follow`` (a rule name or a task order per plan) inside the
+    non-delay set, asserting that every live row always has a target and that the replay
+    rebuilds each plan exactly (``join``: and that the plan's agents are the state's ``join``
+    agents at every step)."""
+    from matap.learned.rollout import nondelay_set
+    from matap.learned.train import first_in_order, follow_order
+
+    env = BatchedEnv(insts)
+    tgt = PlanTargets(env, plans)
+    order = follow_order(env, follow)
+    while not env.all_done:
+        valid = env.valid_tasks()
+        cons = first_in_order(env, tgt.consistent(valid) & nondelay_set(env, valid), order)
+        live = ~env.done
+        assert bool(cons[live].any(1).all())
+        t = cons.float().argmax(dim=1)
+        if join:
+            assert torch.equal(tgt.agents(t)[live], env.join_agents(t)[live])
+        env.step(t, tgt.agents(t))
+        tgt.advance(t, live)
+    assert [[list(a) for a in p.sequences] for p in env.plans()] == \
+        [[list(a) for a in q.sequences] for q in plans]
