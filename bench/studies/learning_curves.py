@@ -54,7 +54,8 @@ def init_change(cfg: dict) -> float:
                            cfg.get("profile", "paper"))
     model, _ = load_model(cfg["init"])
     f = np.array([fcfs_value(i, cfg["objective"]) for i in insts])
-    return evaluate_policy(model, insts, cfg["objective"], f)
+    # the run's own decoding (a non-delay run validates with the non-delay mask)
+    return evaluate_policy(model, insts, cfg["objective"], f, nondelay=cfg.get("nondelay", False))
 
 
 def main(argv: list[str] | None = None) -> int:
