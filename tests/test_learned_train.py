@@ -409,3 +409,24 @@ def _follow_replay(insts, plans, follow, join: bool = False) -> None:
         tgt.advance(t, live)
     assert [[list(a) for a in p.sequences] for p in env.plans()] == \
         [[list(a) for a in q.sequences] for q in plans]
+
+
+def test_learning_curves_evaluates_a_nondelay_start_with_the_mask(tmp_path) -> None:
+    """``learning_curves.init_change`` (step 0 of a fine-tuning run's curve) decodes the
+    starting checkpoint as the run does: with the non-delay mask for a ``--nondelay`` run."""
+    from dataclasses import asdict
+
+    from matap.bench.studies.learning_curves import init_change
+    from matap.learned.train import VAL_SEED0, evaluate_policy, fcfs_value, make_instances
+
+    path = train(_cfg(objective="cmax", teacher="best-nd", nondelay=True), tmp_path / "run",
+                 progress=False)
+    cfg = asdict(_cfg(objective="cmax", tickets=6, val=4, nondelay=True, init=str(path)))
+    insts = make_instances([VAL_SEED0 + i for i in range(4)], 6, AG, "paper")
+    f = np.array([fcfs_value(i, "cmax") for i in insts])
+    model, _ = load_model(path)
+    nd = evaluate_policy(model, insts, "cmax", f, nondelay=True)
+    plain = evaluate_policy(model, insts, "cmax", f, nondelay=False)
+    assert nd != pytest.approx(plain)  # the decodings differ here, so the test can tell
+    assert init_change(cfg) == pytest.approx(nd)
+    assert init_change({**cfg, "nondelay": False}) == pytest.approx(plain)
