@@ -149,10 +149,19 @@ def table1(count: int = 128) -> Preset:
                   paper="table1", extra={"options": options})
 
 
+GAPS_SIZES = (2, 3, 4, 5, 6)
+
+
+def gaps_set(tickets: int, count: int = 4) -> InstanceSet:
+    """The ``gaps`` preset's instances of one size (2/2/1/1 agents, seeds 5000 + 100 x tickets
+    + i); other sizes follow the same rule (``bench/studies/nondelay_optimum.py``)."""
+    return InstanceSet(f"gaps-{tickets}t", tickets, SMALL_AGENTS, count, 5000 + 100 * tickets)
+
+
 def gaps(count: int = 4) -> Preset:
     parts = []
-    for tickets in (2, 3, 4, 5, 6):
-        s = InstanceSet(f"gaps-{tickets}t", tickets, SMALL_AGENTS, count, 5000 + 100 * tickets)
+    for tickets in GAPS_SIZES:
+        s = gaps_set(tickets, count)
         parts.append(Part(f"{tickets} tickets, 2/2/1/1 agents", s,
                           ("cpsat",) + _constructive(), time_limit=60.0,
                           method_limits=(("ls", 2.0),)))

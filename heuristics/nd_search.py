@@ -64,7 +64,7 @@ def best_nondelay(inst: Instance, objective: str, *, node_limit: int = NODE_LIMI
     order, _ = priority_order(inst, "spt" if objective == "csum" else "lpt")
     rank = np.empty(inst.n_tasks, dtype=np.int64)
     rank[np.asarray(order, dtype=np.int64)] = np.arange(len(order))
-    best: dict = {"value": np.inf, "actions": None}
+    best: dict = {"value": np.inf, "plan": None, "order": None}
     nodes = 0
     complete = True
 
@@ -74,11 +74,11 @@ def best_nondelay(inst: Instance, objective: str, *, node_limit: int = NODE_LIMI
         if st.done:
             val = acc if objective == "csum" else st.max_ready
             if val < best["value"] - 1e-9:
-                best["value"], best["actions"] = val, list(st.actions)
+                best.update(value=val, plan=st.plan(), order=[t for t, _ in st.actions])
             return
         cand = nondelay_candidates(st)
         for t in sorted(cand.tolist(), key=lambda u: rank[u]):
-            if nodes >= node_limit and best["actions"] is not None:
+            if nodes >= node_limit and best["plan"] is not None:
                 complete = False
                 return
             nxt = st.copy()
@@ -89,9 +89,6 @@ def best_nondelay(inst: Instance, objective: str, *, node_limit: int = NODE_LIMI
             dfs(nxt, part)
 
     dfs(State(inst, safe=True), 0.0)
-    st = State(inst, safe=True)
-    for t, agents in best["actions"]:
-        st.step(t, agents, check=False)
-    plan = st.plan()
-    return NondelayBest(plan, evaluate(inst, plan).objective(objective),
-                        [t for t, _ in best["actions"]], complete, nodes)
+    plan = best["plan"]
+    return NondelayBest(plan, evaluate(inst, plan).objective(objective), best["order"], complete,
+                        nodes)

@@ -49,7 +49,7 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     have a real choice (two or more allowed tasks) before the next one, when the first such
     choice comes; the embeddings a choice reads are those of the same pass as with ``lazy``
     False, so the plans are the same (``tests/test_learned_inference.py``), in less time
-    where many choices are forced (about 60 % of the non-delay steps at 200 tickets).
+    where many choices are forced (``reports/policy-nd-timing.md``).
 
     ``nondelay``: the task is chosen only among the valid tasks whose earliest start (with the
     allowed agent that starts it earliest on every required skill,
@@ -84,7 +84,7 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     with torch.inference_mode():
         cache = model.tt_cache(tt)
         while not env.all_done:
-            enc = step % k == 0 or pend is None
+            enc = step % k == 0  # (step 0 always)
             # the agent-task features: only for a backbone pass
             obs = observe(env, at=enc, version=model.cfg.features)
             if enc:

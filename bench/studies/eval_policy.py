@@ -104,27 +104,20 @@ def evaluate_set(insts, objective: str, checkpoint=None, methods=CONSTRUCTIVE) -
 
 def gaps_section(objectives: list[str], checkpoint_dir: str | None, cpsat_time: float) -> dict:
     """Policy and best constructive method against the CP-SAT optimum on the ``gaps`` preset."""
-    from matap import methods as registry
-
     insts = _gaps_instances()
     out = {"n": len(insts)}
     for obj in objectives:
         ck = _ck(checkpoint_dir, obj)
-        opt = [registry.solve("cpsat", i, obj, time_limit=cpsat_time) for i in insts]
-        proven = [k for k, r in enumerate(opt) if str(r.status) == "optimal"]
+        opt = _optima(insts, obj, cpsat_time)
         pol, _ = _policy(insts, obj, None, ck)
         cons = {m: _values(m, insts, obj)[0] for m in CONSTRUCTIVE}
         best_each = np.min(np.stack(list(cons.values())), axis=0)
-
-        def gap(v, proven=proven, opt=opt):
-            return float(np.mean([100 * (v[k] - opt[k].value) / opt[k].value for k in proven]))
-
-        by_method = {m: gap(v) for m, v in cons.items()}
+        by_method = {m: float(np.mean(_gaps(v, opt))) for m, v in cons.items()}
         best_m = min(by_method, key=by_method.get)
-        out[obj] = {"proven": len(proven), "policy": gap(pol), "best_method": best_m,
-                    "best_method_gap": by_method[best_m], "best_per_instance": gap(best_each),
-                    "policy_worst": float(max(100 * (pol[k] - opt[k].value) / opt[k].value
-                                              for k in proven))}
+        out[obj] = {"proven": len(opt), "policy": float(np.mean(_gaps(pol, opt))),
+                    "best_method": best_m, "best_method_gap": by_method[best_m],
+                    "best_per_instance": float(np.mean(_gaps(best_each, opt))),
+                    "policy_worst": float(max(_gaps(pol, opt)))}
         print("gaps", obj, out[obj], flush=True)
     return out
 
@@ -149,19 +142,33 @@ def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None =
                     "n": n}
         print(obj, json.dumps(out[obj]), flush=True)
     if cpsat_time:
-        from matap import methods as registry
-
         small = _gaps_instances()
         for obj in objectives:
-            opt = [registry.solve("cpsat", i, obj, time_limit=cpsat_time) for i in small]
-            proven = [k for k, r in enumerate(opt) if str(r.status) == "optimal"]
-            row = {"proven": len(proven), "n": len(small)}
+            opt = _optima(small, obj, cpsat_time)
+            row = {"proven": len(opt), "n": len(small)}
             for who, ck in (("shipped", None), ("candidate", _ck(dir_, obj))):
                 v, _ = _policy(small, obj, None, ck)
-                row[who] = float(np.mean([100 * (v[k] / opt[k].value - 1) for k in proven]))
+                row[who] = float(np.mean(_gaps(v, opt)))
             out[obj]["gaps"] = row
             print("gaps", obj, json.dumps(row), flush=True)
     return out
+
+
+def _optima(insts, objective: str, cpsat_time: float) -> dict[int, float]:
+    """{index: optimum} of the instances CP-SAT proves within ``cpsat_time`` seconds."""
+    from matap import methods as registry
+
+    opt = {}
+    for k, inst in enumerate(insts):
+        r = registry.solve("cpsat", inst, objective, time_limit=cpsat_time)
+        if str(r.status) == "optimal":
+            opt[k] = r.value
+    return opt
+
+
+def _gaps(values, opt: dict[int, float]) -> list[float]:
+    """100 (value - optimum) / optimum of each proven instance."""
+    return [100 * (values[k] - o) / o for k, o in opt.items()]
 
 
 def _gaps_instances() -> list:

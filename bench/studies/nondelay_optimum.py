@@ -24,13 +24,13 @@ REPORT = ROOT / "reports" / "nondelay-optimum.md"
 
 def run(count: int, cpsat_time: float, node_limit: int, sizes: list[int]) -> dict:
     from matap import methods
-    from matap.bench.presets import SMALL_AGENTS, InstanceSet
+    from matap.bench.presets import gaps_set
     from matap.heuristics.nd_search import best_nondelay
     from matap.instance import Instance
 
     insts = []
     for tickets in sizes:  # the gaps preset's sets (the same seeds) for 2-6 tickets
-        s = InstanceSet(f"gaps-{tickets}t", tickets, SMALL_AGENTS, count, 5000 + 100 * tickets)
+        s = gaps_set(tickets, count)
         insts += [Instance.load(p) for p in s.generate(ROOT / "out" / "instances")]
     try:
         from matap.learned.inference import solve_many
