@@ -79,7 +79,8 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
                checkpoint: str | Path | None = None, samples: int | None = None,
                seed: int = 0, device: str | None = None, max_rows: int = MAX_ROWS,
                reencode: int | None = None, temperature: float = DEFAULT_TEMPERATURE,
-               threads: int | None = None, nondelay: bool = False) -> list[Result]:
+               threads: int | None = None, nondelay: bool = False,
+               reencode_tasks: int | None = None) -> list[Result]:
     """Solve every instance with the policy, batched; one :class:`Result` per instance.
 
     ``samples`` None: greedy decoding (method ``policy``); K >= 1: K sampled constructions per
@@ -96,7 +97,9 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
     shared 2-core CPU two threads under load ran 14x slower than one, ``learned/README.md``).
     ``nondelay``: non-delay decoding (methods ``policy-nd`` / ``policy-nd-sample``): every
     construction, greedy and sampled, chooses its task among the valid tasks that can start
-    earliest (:func:`matap.learned.rollout.construct`).
+    earliest (:func:`matap.learned.rollout.construct`). ``reencode_tasks``: the interval's
+    growth with the tasks left (:func:`~matap.learned.rollout.construct`; None: its default,
+    on for the ``-nd`` checkpoints, 0: off).
     """
     if not temperature > 0:
         raise MatapInputError(f"temperature: must be > 0, got {temperature}")
@@ -105,7 +108,7 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
     torch.set_num_threads(max(1, n_threads))
     try:
         return _solve_many(instances, objective, checkpoint, samples, seed, device, max_rows,
-                           reencode, temperature, nondelay)
+                           reencode, temperature, nondelay, reencode_tasks)
     finally:
         torch.set_num_threads(before)
 
@@ -113,7 +116,8 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
 def _solve_many(instances: Sequence[Instance], objective: str,
                 checkpoint: str | Path | None, samples: int | None, seed: int,
                 device: str | None, max_rows: int, reencode: int | None,
-                temperature: float, nondelay: bool = False) -> list[Result]:
+                temperature: float, nondelay: bool = False,
+                reencode_tasks: int | None = None) -> list[Result]:
     """:func:`solve_many` without the thread setting."""
     check_objective(objective)
     if samples is not None and samples < 1:
@@ -147,13 +151,14 @@ def _solve_many(instances: Sequence[Instance], objective: str,
         insts = [instances[i] for i in idx]
         t0 = time.perf_counter()
         env = construct(model, insts, greedy=True, seed=seed, device=dev, reencode=reencode,
-                        nondelay=nondelay)
+                        nondelay=nondelay, reencode_tasks=reencode_tasks)
         plans = env.plans()
         vals = env.objective(objective).cpu().numpy()
         if samples is not None:
             envs = construct(model, insts, repeat=samples, greedy=False, seed=seed,
                              key_offset=1, device=dev, reencode=reencode,
-                             temperature=temperature, nondelay=nondelay)
+                             temperature=temperature, nondelay=nondelay,
+                             reencode_tasks=reencode_tasks)
             sv = envs.objective(objective).cpu().numpy().reshape(len(insts), samples)
             splans = envs.plans()
         dt = (time.perf_counter() - t0) / len(insts)

@@ -15,6 +15,10 @@ from .rng import SKILL_STRIDE, STREAM_AGENT, STREAM_IDS, STREAM_TASK, gumbel, ro
 
 #: tolerance (time units) of "the smallest earliest start" in the non-delay set
 ND_TOL = 1e-6
+#: the default ``reencode_tasks`` of :func:`construct` with the ``join`` agent rule (the
+#: ``-nd`` checkpoints): chosen by measurement, ``reports/policy-nd-timing.md`` (quality within
+#: the noise at 40, 100 and 200 tickets, about 3x fewer pass seconds at 200 tickets)
+REENCODE_TASKS = 16
 
 
 def nondelay_set(env: BatchedEnv, valid: torch.Tensor,
@@ -31,7 +35,8 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
               greedy: bool = True, seed: int = 0, key_offset: int = 0,
               reencode: int | None = None, device: str | torch.device = "cpu",
               temperature: float = 1.0, nondelay: bool = False,
-              agent_rule: str | None = None, lazy: bool = True) -> BatchedEnv:
+              agent_rule: str | None = None, lazy: bool = True,
+              reencode_tasks: int | None = None) -> BatchedEnv:
     """Build one plan per row (``repeat`` rows per instance) with ``model``; returns the
     finished env (``env.plans()``, ``env.objective(...)``).
 
@@ -40,6 +45,16 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     feasible plan (safe mode). Sampling divides the logits by ``temperature``. The agent-task
     features are built in full only for a backbone pass; the decoder reads the chosen task's
     column (:meth:`matap.learned.features.Obs.at_column`: the same values).
+
+    ``reencode_tasks`` R (0: off; None: :data:`REENCODE_TASKS` with the ``join`` agent rule,
+    else 0; the agent head reads stale agent embeddings badly, ``reports/policy-timing.md``):
+    the interval grows with the size of what is left. After a row's scheduled pass, its next
+    one comes ``max(k, r // R)`` steps later, where r is the number of tasks the row had left
+    at that pass. So a pass changes the picture by at most about 1 / R of the remaining tasks,
+    and large instances get fewer passes. While ``r < (k + 1) R`` the interval is k: an
+    instance of fewer than ``(k + 1) R`` tasks gets the plain schedule. Each row keeps its own
+    schedule, which depends on its own state alone; the inputs of a row's pass are kept until
+    the row runs it.
 
     ``agent_rule``: who picks the agents, ``model`` (the agent head) or ``join``
     (:meth:`BatchedEnv.join_agents`, the agents of the ``-nd`` rules); None: the network's
@@ -79,12 +94,18 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     lazy = lazy and agent_rule == "join"
     step = 0
     ht = ha = None
-    pend = None  # (observation, ids) of the last scheduled pass
+    pend = None  # (observation, ids) of each row's last scheduled pass
     fresh = None  # (B,) rows whose embeddings are those of that pass
+    R = int((REENCODE_TASKS if agent_rule == "join" else 0) if reencode_tasks is None
+            else reencode_tasks)
+    if R < 0:
+        raise ValueError(f"reencode_tasks must be >= 0, got {reencode_tasks}")
+    due = torch.zeros(env.B, dtype=torch.long, device=dv)  # each row's next scheduled step
     with torch.inference_mode():
         cache = model.tt_cache(tt)
         while not env.all_done:
-            enc = step % k == 0  # (step 0 always)
+            sched = due <= step  # (step 0: every row)
+            enc = bool(sched.any())
             # the agent-task features: only for a backbone pass
             obs = observe(env, at=enc, version=model.cfg.features)
             if enc:
@@ -92,8 +113,15 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
                 if model.cfg.random_ids:
                     ids = (uniform(keys, step, STREAM_IDS, 2 * t_idx),
                            uniform(keys, step, STREAM_IDS, 2 * a_idx + 1))
-                pend = (obs, ids)
-                fresh = torch.zeros(env.B, dtype=torch.bool, device=dv)
+                every = bool(sched.all())
+                pend = (obs, ids) if every or pend is None else _merge(pend, (obs, ids), sched)
+                if fresh is None:
+                    fresh = torch.zeros(env.B, dtype=torch.bool, device=dv)
+                fresh &= ~sched
+                gap = torch.full_like(due, k)
+                if R > 0:
+                    gap = torch.clamp(obs.task_mask.sum(1) // R, min=k)
+                due = torch.where(sched, step + gap, due)
                 if ht is None:
                     ht = torch.zeros(env.B, env.T, model.cfg.dim, device=dv)
             ok = nondelay_set(env, obs.valid, obs.est) if nondelay else obs.valid
@@ -130,6 +158,23 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
             env.step(t, agents)
             step += 1
     return env
+
+
+def _merge(pend: tuple, new: tuple, rows: torch.Tensor) -> tuple:
+    """The pending pass inputs with those of ``new`` on the (B,) bool ``rows``."""
+    (o, ids), (n, nids) = pend, new
+
+    def pick(a: torch.Tensor | None, b: torch.Tensor | None) -> torch.Tensor | None:
+        if a is None or b is None:
+            return b
+        return torch.where(rows.view(-1, *([1] * (a.dim() - 1))), b, a)
+
+    obs = Obs(pick(o.task_x, n.task_x), pick(o.agent_x, n.agent_x), pick(o.at_x, n.at_x),
+              pick(o.task_mask, n.task_mask), n.agent_mask, pick(o.valid, n.valid), None,
+              pick(o.est, n.est), n.version)
+    if ids is None or nids is None:
+        return obs, nids
+    return obs, (pick(ids[0], nids[0]), pick(ids[1], nids[1]))
 
 
 def _encode_rows(model: PolicyNet, pend: tuple, tt_static: torch.Tensor, inst_of: torch.Tensor,

@@ -277,8 +277,9 @@ def test_lazy_backbone_passes_give_the_same_plans(objective: str) -> None:
     """With the ``join`` agent rule the backbone runs only on the rows with a real choice, when
     the first one comes (``construct(lazy=True)``, the default): the same plans as running every
     scheduled pass on every row, greedy and sampled, non-delay and not, re-encoding every 1, 2
-    and 3 steps; and batched, one by one and reversed still agree (the rows a lazy pass runs on
-    depend on the batch)."""
+    and 3 steps, and with the interval growing with the tasks left (``reencode_tasks``: each
+    row on its own schedule); and batched, one by one and reversed still agree (the rows a lazy
+    pass runs on depend on the batch)."""
     from matap.learned.rollout import construct
 
     insts = _mixed_instances(4321) + [generate(30, seed=99)]
@@ -289,14 +290,42 @@ def test_lazy_backbone_passes_give_the_same_plans(objective: str) -> None:
         return [[[int(t) for t in q] for q in p.sequences] for p in env.plans()]
 
     for nondelay in (True, False):
-        for greedy, k in ((True, 1), (True, 2), (False, 2), (True, 3)):
+        for greedy, k, R in ((True, 1, 0), (True, 2, 0), (False, 2, 0), (True, 3, 0),
+                             (True, 2, 4), (False, 2, 4), (True, 1, 16)):
             kw = dict(greedy=greedy, nondelay=nondelay, reencode=k, seed=3,
-                      repeat=1 if greedy else 2)
+                      repeat=1 if greedy else 2, reencode_tasks=R)
             eager = seqs(construct(model, insts, lazy=False, **kw))
             lazy = seqs(construct(model, insts, **kw))
-            assert lazy == eager, (nondelay, greedy, k)
+            assert lazy == eager, (nondelay, greedy, k, R)
             alone = [s for i in insts for s in seqs(construct(model, [i], **kw))]
             rev = seqs(construct(model, insts[::-1], **kw))
             r = kw["repeat"]
             rev = [s for j in range(len(insts) - 1, -1, -1) for s in rev[j * r:(j + 1) * r]]
-            assert alone == eager and rev == eager, (nondelay, greedy, k)
+            assert alone == eager and rev == eager, (nondelay, greedy, k, R)
+
+
+@pytest.mark.parametrize("k,R", [(2, 0), (2, 8), (1, 5), (3, 6)])
+def test_reencode_tasks_schedule(monkeypatch, k: int, R: int) -> None:
+    """``reencode_tasks`` R: after a pass with r tasks left the next one comes max(k, r // R)
+    steps later (one task per step on one instance); checked against the sequence computed
+    from that rule, on the inputs each pass reads."""
+    from matap.learned import rollout
+
+    inst = generate(12, seed=7)
+    model = get_model(None, "csum", nondelay=True)
+    seen = []
+    real = rollout._encode_rows
+
+    def spy(model, pend, *a, **kw):
+        seen.append(int(pend[0].task_mask.sum()))
+        return real(model, pend, *a, **kw)
+
+    monkeypatch.setattr(rollout, "_encode_rows", spy)
+    rollout.construct(model, [inst], nondelay=True, reencode=k, reencode_tasks=R, lazy=False)
+    N, want, s = inst.n_tasks, [], 0
+    while s < N:
+        want.append(N - s)
+        s += max(k, (N - s) // R) if R else k
+    assert seen == want
+    if R:
+        assert len(want) < len(range(0, N, k))  # the rule did lengthen some intervals

@@ -13,17 +13,20 @@
    CPU time as timer), per part (backbone passes, attention, features, env, decoder, cache).
 4. ``--ab REV``: the learned package of git revision REV against the working tree's,
    interleaved: CPU seconds per instance and whether every plan is identical.
-5. ``--quality N``: the re-encoding interval k at 200 tickets (``--quality-k``, the first is
-   the reference): paired objective difference (mean, standard error) and time.
+5. ``--quality N``: the re-encoding interval k (``--quality-k``, the first is the reference;
+   with ``--decoding nondelay`` its growth with the tasks left, ``reencode_tasks`` R,
+   ``--quality-r``) on N instances of each size of ``--quality-tickets`` (default 200), one
+   instance at a time: paired objective difference (mean, standard error) and time.
 
 Seeds 5,200,000+ (never used in training). Torch threads: 1 (``$MATAP_TORCH_THREADS``). On
 the shared 2-core CPU the figures are pessimistic; the load average is reported.
 
 ``--decoding nondelay`` measures ``policy-nd`` (its checkpoints, the non-delay mask, lazy
-backbone passes) in sections 1-4 instead of ``policy``; section 5 is for ``policy`` only.
+backbone passes, the default ``reencode_tasks``) instead of ``policy``.
 
 Usage: ``python bench/studies/policy_timing.py [--n 64] [--n-single 8] [--n-large 2]
-[--profile] [--ab REV] [--quality 8 --quality-k 2,4] [--decoding nondelay --out F]``.
+[--profile] [--ab REV] [--quality 8 --quality-k 2,4] [--decoding nondelay --quality-r 16,0
+--quality-tickets 200,100,40 --out F]``.
 """
 
 from __future__ import annotations
@@ -89,25 +92,32 @@ def scaling(tickets: int, n: int) -> dict:
             "per_instance_s": dt / n, "cpu_per_instance_s": cpu / n}
 
 
-def reencode_quality(n: int, ks: list[int | None], tickets: int = 200) -> dict:
-    """Greedy plans of ``n`` fresh instances of ``tickets`` tickets (seeds SEED0 + 20,000+) for
-    every re-encoding interval in ``ks`` (None: the default), both objectives: per-instance
-    objective values, CPU and wall seconds per instance, and the paired relative difference of
-    each k against the first (mean and standard error, in %)."""
+def reencode_quality(n: int, ks: list[int | None], tickets: int = 200,
+                     param: str = "reencode") -> dict:
+    """Greedy plans of ``n`` fresh instances of ``tickets`` tickets (seeds SEED0 + 20,000+ at
+    200 tickets, SEED0 + 20,000 + 1,000 x tickets+ otherwise) for every value in ``ks`` of the
+    decoding parameter ``param`` (``reencode``: the interval k, None the default;
+    ``reencode_tasks``: its growth R with the tasks left,
+    :func:`matap.learned.rollout.construct`), both objectives: per-instance objective values,
+    CPU and wall seconds per instance (one instance at a time, as a re-plan runs), and the
+    paired relative difference of each value against the first (mean and standard error, in
+    %)."""
     from matap.learned.inference import solve_many
 
-    insts = list(_instances(n, tickets, offset=20_000).values())
+    off = 20_000 if tickets == 200 else 20_000 + 1000 * tickets  # 200: the earlier reports'
+    insts = list(_instances(n, tickets, offset=off).values())
     out: dict = {"tickets": tickets, "n": n, "tasks": statistics.mean(i.n_tasks for i in insts),
-                 "ks": [str(k) for k in ks], "objectives": {}}
+                 "ks": [str(k) for k in ks], "param": param, "seed0": SEED0 + off,
+                 "objectives": {}}
     for obj in ("csum", "cmax"):
         rows = {}
         for k in ks:
             t0, c0 = time.perf_counter(), time.process_time()
-            vals = [r.value for r in solve_many(insts, obj, reencode=k,
-                                                nondelay=DECODING["nondelay"])]
+            vals = [solve_many([i], obj, nondelay=DECODING["nondelay"], **{param: k})[0].value
+                    for i in insts]
             rows[str(k)] = {"values": vals, "wall_per_instance_s": (time.perf_counter() - t0) / n,
                             "cpu_per_instance_s": (time.process_time() - c0) / n}
-            print(obj, k, rows[str(k)], flush=True)
+            print(tickets, obj, param, k, rows[str(k)], flush=True)
         base = rows[str(ks[0])]["values"]
         for k in ks[1:]:
             d = [100.0 * (v / b - 1.0) for v, b in zip(rows[str(k)]["values"], base, strict=True)]
@@ -223,6 +233,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="instances of 200 tickets for the re-encoding study (0: none)")
     ap.add_argument("--quality-k", default="2,4",
                     help="re-encoding intervals compared there (the first is the reference)")
+    ap.add_argument("--quality-r", default="16,0",
+                    help="--decoding nondelay: the reencode_tasks values compared (0: off; the "
+                         "first is the reference)")
+    ap.add_argument("--quality-tickets", default="200",
+                    help="the sizes of the re-encoding study (comma-separated)")
     ap.add_argument("--profile", action="store_true",
                     help="profile one 200-ticket construction (CPU time per part)")
     ap.add_argument("--ab", default=None, metavar="REV",
@@ -264,8 +279,12 @@ def main(argv: list[str] | None = None) -> int:
         print(res["profile"], flush=True)
     if args.ab:
         res["ab"] = ab_compare(args.ab, args.ab_reps, 2, 8)
-    if args.quality and not DECODING["nondelay"]:
-        res["quality"] = reencode_quality(args.quality, [int(k) for k in args.quality_k.split(",")])
+    if args.quality:
+        param, vals = (("reencode_tasks", args.quality_r) if DECODING["nondelay"]
+                       else ("reencode", args.quality_k))
+        res["quality"] = [reencode_quality(args.quality, [int(k) for k in vals.split(",")],
+                                           int(tk), param)
+                          for tk in args.quality_tickets.split(",")]
     res["load_end"] = load_average()
     res["machine"] = machine_line()
     Path(args.out).with_suffix(".json").write_text(json.dumps(res, indent=1))
@@ -337,27 +356,37 @@ def write_report(res: dict, path: Path) -> None:
             L.append(f"| {key} | {r['n']} | {r['tasks']:.0f} | {r['rev_cpu_s']:.2f} | "
                      f"{r['tree_cpu_s']:.2f} | {r['tree_cpu_s'] / r['rev_cpu_s']:.2f} | "
                      f"{'yes' if r['identical'] else 'NO'} |")
-    if "quality" in res:
-        qu = res["quality"]
-        k0 = qu["ks"][0]
-        L += ["", f"## Re-encoding interval at {qu['tickets']} tickets: quality and time", "",
-              f"{qu['n']} fresh instances (seeds 5,220,000+, mean {qu['tasks']:.0f} tasks), "
-              f"greedy, the backbone re-run every k steps (the shipped checkpoints were trained "
-              f"with k = 2); paired relative difference of the objective against k = {k0} "
-              "(positive: worse), mean and standard error over the instances.", "",
-              "| objective | k | mean objective | vs k = " + k0 + ": mean (%) | SE (%) | "
-              "CPU s / instance | wall s / instance |",
-              "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
-        for obj, rows in qu["objectives"].items():
-            for k, r in rows.items():
-                diff = ("-" if k == k0 else
-                        f"{r['diff_mean_pct']:+.2f} | {r['diff_se_pct']:.2f}")
-                if k == k0:
-                    diff = "- | -"
-                L.append(f"| {obj} | {k} | {statistics.mean(r['values']):.1f} | {diff} | "
-                         f"{r['cpu_per_instance_s']:.2f} | {r['wall_per_instance_s']:.2f} |")
+    quality = res.get("quality") or []
+    for qu in [quality] if isinstance(quality, dict) else quality:  # (older runs: one dict)
+        L += _quality_section(qu)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(L) + "\n")
+
+
+def _quality_section(qu: dict) -> list[str]:
+    """The report lines of one :func:`reencode_quality` result."""
+    k0, param = qu["ks"][0], qu.get("param", "reencode")
+    name = "k" if param == "reencode" else "R"
+    seed0 = qu.get("seed0", SEED0 + 20_000)
+    if param == "reencode":
+        what = ("the backbone re-run every k steps (the shipped checkpoints were trained with "
+                "k = 2)")
+    else:
+        what = ("after a pass with r tasks left the next one max(k, r // R) steps later "
+                "(`reencode_tasks` R; R = 0: every k steps, the checkpoint's k = 2)")
+    L = ["", f"## Re-encoding at {qu['tickets']} tickets: quality and time", "",
+         f"{qu['n']} fresh instances (seeds {seed0:,}+, mean {qu['tasks']:.0f} tasks), greedy, "
+         f"one at a time, {what}; paired relative difference of the objective against "
+         f"{name} = {k0} (positive: worse), mean and standard error over the instances.", "",
+         f"| objective | {name} | mean objective | vs {name} = {k0}: mean (%) | SE (%) | "
+         "CPU s / instance | wall s / instance |",
+         "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for obj, rows in qu["objectives"].items():
+        for k, r in rows.items():
+            diff = "- | -" if k == k0 else f"{r['diff_mean_pct']:+.2f} | {r['diff_se_pct']:.2f}"
+            L.append(f"| {obj} | {k} | {statistics.mean(r['values']):.1f} | {diff} | "
+                     f"{r['cpu_per_instance_s']:.2f} | {r['wall_per_instance_s']:.2f} |")
+    return L
 
 
 if __name__ == "__main__":
