@@ -133,7 +133,9 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
                     ht, ha = ht_r, ha_r
                 else:
                     ht[rows] = ht_r
-                    ha = ha_r if ha is None else ha  # (unused by the join rule)
+                    if ha is None:
+                        ha = ha_r.new_zeros(env.B, *ha_r.shape[1:])
+                    ha[rows] = ha_r  # (read by the agent head only)
                 fresh |= need
             tl = model.task_logits(ht, obs)
             if nondelay:

@@ -329,3 +329,23 @@ def test_reencode_tasks_schedule(monkeypatch, k: int, R: int) -> None:
     assert seen == want
     if R:
         assert len(want) < len(range(0, N, k))  # the rule did lengthen some intervals
+
+
+def test_reencode_tasks_with_the_agent_head_is_batch_independent() -> None:
+    """With the model's agent head (the plain checkpoints) and an explicit ``reencode_tasks``
+    the rows run their passes at different steps; each row's agent embeddings must still be
+    its own latest pass's: batched, alone and reversed give the same plans."""
+    from matap.learned.rollout import construct
+
+    insts = _mixed_instances(99) + [generate(20, seed=5)]
+    model = get_model(None, "cmax")
+    assert model.cfg.agents == "model"
+
+    def seqs(env) -> list:
+        return [[[int(t) for t in q] for q in p.sequences] for p in env.plans()]
+
+    kw = dict(reencode=1, reencode_tasks=3, seed=2)
+    many = seqs(construct(model, insts, **kw))
+    alone = [s for i in insts for s in seqs(construct(model, [i], **kw))]
+    rev = seqs(construct(model, insts[::-1], **kw))[::-1]
+    assert alone == many and rev == many
