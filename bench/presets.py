@@ -110,8 +110,17 @@ def _policy_available() -> bool:
     return True
 
 
+#: the learned methods every preset runs where torch is installed: the shipped policy and the
+#: layout-2 non-delay policy (``learned/README.md``), both greedy
+POLICIES = ["policy", "policy-nd"]
+
+
+def _policies() -> list[str]:
+    return list(POLICIES) if _policy_available() else []
+
+
 def _constructive() -> tuple[str, ...]:
-    return tuple(FAST_METHODS + (["policy"] if _policy_available() else []))
+    return tuple(FAST_METHODS + _policies())
 
 
 def default() -> Preset:
@@ -133,12 +142,13 @@ def default() -> Preset:
 def table1(count: int = 128) -> Preset:
     """The paper's Table 1 grid at its size: 9 sets of 128 instances; the three readings of the
     rules, greedy, ls (an iteration budget, so that a rerun gives the same plans) and the
-    policy. CP-SAT is left out: at 10 s per run it alone would take 6.4 h per objective on
-    this 2-core machine. The 40-ticket sets run first and 200 tickets last (the longest)."""
+    policies (:data:`POLICIES`). CP-SAT is left out: at 10 s per run it alone would take
+    6.4 h per objective on this 2-core machine. The 40-ticket sets run first and 200 tickets
+    last (the longest)."""
     parts = []
     options = {}
     order = sorted(PAPER_TABLE1, key=lambda k: (k[0] != 40, k[0]))
-    methods = tuple(READINGS + ["greedy", "ls"] + (["policy"] if _policy_available() else []))
+    methods = tuple(READINGS + ["greedy", "ls"] + _policies())
     for tickets, ag in order:
         s = InstanceSet(f"t1-{tickets}t-{'x'.join(map(str, ag))}", tickets, _agents(*ag), count,
                         20_000 + 1000 * tickets + sum(ag))

@@ -10,7 +10,10 @@ cell has) and writes one table per objective: for every set of the paper's grid,
 rule (LPT for C_max, SPT for C_sum) and policy beside ours: the rule in its three readings,
 greedy, ls and the policy, as the mean change against ``fcfs`` (insertion reading) over the
 instances where both ran. Then a reading computed from those numbers: which of the paper's
-claims hold on this generator.
+claims hold on this generator. Last, target 1 of issue 12 per set: each learned policy
+(:data:`POLICIES`, greedy decoding) against the best non-learned constructive method of the
+row (every reading of FCFS, SPT and LPT, and greedy), as the margin in points of the mean
+change (positive: the policy is better).
 """
 
 from __future__ import annotations
@@ -26,6 +29,12 @@ from matap.bench.presets import PAPER_TABLE1
 
 RULE = {"cmax": "lpt", "csum": "spt"}
 NEAR = 1.5  # points: "lands on the paper's figure"
+#: the learned methods compared (greedy decoding): the shipped policy and the non-delay one
+POLICIES = ("policy", "policy-nd")
+#: the non-learned constructive methods of target 1 (issue 12): every reading and greedy
+CONSTRUCTIVE = tuple(f"{r}{x}" for r in ("fcfs", "spt", "lpt") for x in ("", "-append", "-nd")) \
+    + ("greedy",)
+TARGET_MARGIN = 2.0  # points, target 1 at 40 tickets (8/8/3/2)
 
 
 def _set_of(instance: str) -> tuple[int, tuple[int, ...]] | None:
@@ -66,6 +75,55 @@ def _cell(xs: list[float] | None, n_full: int) -> str:
     return s if len(xs) == n_full else f"{s} (n={len(xs)})"
 
 
+def best_constructive(c: dict[str, list[float]]) -> tuple[str, float] | None:
+    """The non-learned constructive method (:data:`CONSTRUCTIVE`) with the lowest mean change
+    in one cell's per-method changes, and that mean; None when none ran."""
+    means = {m: float(np.mean(c[m])) for m in CONSTRUCTIVE if c.get(m)}
+    if not means:
+        return None
+    m = min(means, key=means.get)
+    return m, means[m]
+
+
+def target1_lines(ch: dict, n_inst: dict, keys: list) -> list[str]:
+    """Target 1 of issue 12, per objective and set: the margin of each policy over the best
+    non-learned constructive method (module docstring), and which sets it wins."""
+    L = ["## Target 1 (issue 12): each policy against the best non-learned constructive method",
+         "", "Margin = the best constructive method's mean change minus the policy's, in points "
+         f"(positive: the policy is better). Target: at least {TARGET_MARGIN:g} points at 40 "
+         "tickets, 8/8/3/2, and better than the best method in every other set.", ""]
+    for obj in ("cmax", "csum"):
+        L += [f"### {obj}", "",
+              "| tickets | agents | instances | best constructive | its change | "
+              + " | ".join(f"{p} | margin" for p in POLICIES) + " |",
+              "| --- | --- | --- | --- | --- | " + " | ".join("--- | ---" for _ in POLICIES)
+              + " |"]
+        wins: dict[str, list[bool]] = defaultdict(list)
+        for k in keys:
+            c = ch[k][obj]
+            best = best_constructive(c)
+            if best is None:
+                continue
+            cells = []
+            for p in POLICIES:
+                if c.get(p):
+                    mp = float(np.mean(c[p]))
+                    cells.append(f"{mp:+.2f}% | {best[1] - mp:+.2f}")
+                    if k != (40, (8, 8, 3, 2)):
+                        wins[p].append(mp < best[1])
+                else:
+                    cells.append("- | -")
+            L.append(f"| {k[0]} | {'/'.join(map(str, k[1]))} | {n_inst[k]} | `{best[0]}` | "
+                     f"{best[1]:+.2f}% | " + " | ".join(cells) + " |")
+        L.append("")
+        for p in POLICIES:
+            if wins.get(p):
+                L.append(f"- `{p}` beats the best constructive method in {sum(wins[p])} of "
+                         f"{len(wins[p])} other sets.")
+        L.append("")
+    return L
+
+
 def main(argv: list[str] | None = None) -> int:
     from matap.bench.header import report_header, study_command
 
@@ -82,7 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     lines += [f"From `{args.results}`. Mean change against `fcfs` (the paper's reading: idle-gap "
               "insertion) per instance, then averaged; (n=K) where a cell has fewer instances "
               "than its set. Paper: Table 1 (its policy column is the best of its sampled "
-              "solutions; ours is the shipped checkpoint, greedy decoding).", ""]
+              "solutions; ours are the shipped checkpoints, greedy decoding: `policy` and the "
+              "non-delay `policy-nd`).", ""]
     keys = [k for k in PAPER_TABLE1 if k in ch]
     verdict: dict[str, list] = defaultdict(list)
     for obj in ("cmax", "csum"):
@@ -90,8 +149,9 @@ def main(argv: list[str] | None = None) -> int:
         pi = (0, 1) if obj == "cmax" else (2, 3)
         lines += [f"## {obj}", "",
                   f"| tickets | agents | instances | paper {rule.upper()} | ours {rule} (insert) "
-                  f"| {rule}-append | {rule}-nd | greedy | ls | paper policy | ours policy |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                  f"| {rule}-append | {rule}-nd | greedy | ls | paper policy | ours policy "
+                  "| ours policy-nd |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for k in keys:
             c = ch[k][obj]
             pap = PAPER_TABLE1[k]
@@ -100,18 +160,21 @@ def main(argv: list[str] | None = None) -> int:
                 f"| {k[0]} | {'/'.join(map(str, k[1]))} | {n} | {pap[pi[0]]:+.2f}% "
                 f"| {_cell(c.get(rule), n)} | {_cell(c.get(rule + '-append'), n)} "
                 f"| {_cell(c.get(rule + '-nd'), n)} | {_cell(c.get('greedy'), n)} "
-                f"| {_cell(c.get('ls'), n)} | {pap[pi[1]]:+.2f}% | {_cell(c.get('policy'), n)} |")
+                f"| {_cell(c.get('ls'), n)} | {pap[pi[1]]:+.2f}% | {_cell(c.get('policy'), n)} "
+                f"| {_cell(c.get('policy-nd'), n)} |")
             mean = {m: float(np.mean(v)) for m, v in c.items() if v}
             if rule in mean:
                 verdict[f"rule_near_{obj}"].append(abs(mean[rule] - pap[pi[0]]) <= NEAR)
                 verdict[f"rule_gains_{obj}"].append(mean[rule] < 0)
-            if "policy" in mean and rule in mean:
-                verdict[f"policy_beats_rule_{obj}"].append(mean["policy"] < mean[rule])
-                verdict[f"policy_near_{obj}"].append(abs(mean["policy"] - pap[pi[1]]) <= NEAR)
-                verdict[f"policy_beats_greedy_{obj}"].append(
-                    "greedy" in mean and mean["policy"] < mean["greedy"])
+            for pol in POLICIES:
+                if pol not in mean or rule not in mean:
+                    continue
+                verdict[f"{pol}_beats_rule_{obj}"].append(mean[pol] < mean[rule])
+                verdict[f"{pol}_near_{obj}"].append(abs(mean[pol] - pap[pi[1]]) <= NEAR)
+                verdict[f"{pol}_beats_greedy_{obj}"].append(
+                    "greedy" in mean and mean[pol] < mean["greedy"])
                 best_rule = min(mean.get(r, np.inf) for r in (rule, rule + "-nd"))
-                verdict[f"policy_beats_best_reading_{obj}"].append(mean["policy"] < best_rule)
+                verdict[f"{pol}_beats_best_reading_{obj}"].append(mean[pol] < best_rule)
             if "ls" in mean:
                 verdict[f"ls_best_{obj}"].append(mean["ls"] <= min(mean.values()) + 1e-9)
         lines.append("")
@@ -128,15 +191,15 @@ def main(argv: list[str] | None = None) -> int:
             f"{frac('rule_gains_' + obj)} and lands within {NEAR} points of the paper's figure in "
             f"{frac('rule_near_' + obj)}. The generator was calibrated on the 40-ticket, 8/8/3/2 "
             "set only (docs/datacenter.md); the other sets test how far that calibration carries.",
-            f"- **{obj}, the policy.** The shipped policy beats {rule} (insertion) in "
-            f"{frac('policy_beats_rule_' + obj)}, the best of {rule}'s insertion and non-delay "
-            f"readings in {frac('policy_beats_best_reading_' + obj)}, and greedy in "
-            f"{frac('policy_beats_greedy_' + obj)}; its change against FCFS is within {NEAR} "
-            f"points of the paper's in {frac('policy_near_' + obj)}.",
+            *(f"- **{obj}, `{pol}`.** It beats {rule} (insertion) in "
+              f"{frac(pol + '_beats_rule_' + obj)}, the best of {rule}'s insertion and non-delay "
+              f"readings in {frac(pol + '_beats_best_reading_' + obj)}, and greedy in "
+              f"{frac(pol + '_beats_greedy_' + obj)}; its change against FCFS is within {NEAR} "
+              f"points of the paper's in {frac(pol + '_near_' + obj)}." for pol in POLICIES),
             f"- **{obj}, ls** (100 iterations from the best of the rules and greedy) is the best "
             f"method of its row in {frac('ls_best_' + obj)}.",
         ]
-    lines.append("")
+    lines += ["", *target1_lines(ch, n_inst, keys), ""]
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
     return 0
