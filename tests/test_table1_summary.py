@@ -59,5 +59,5 @@ def test_target1_margins_match_the_definition(tmp_path) -> None:
                     if ln.startswith(f"| {key[0]} | 8/8/3/2 | 5 |"))
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert cells[3] == f"`{best}`"
-        got = [float(cells[6 + 2 * j]) for j in range(len(ts.POLICIES))]
+        got = [float(cells[6 + 2 * j].split()[0]) for j in range(len(ts.POLICIES))]
         assert got == [round(margins[p], 2) for p in ts.POLICIES]

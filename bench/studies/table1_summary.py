@@ -53,18 +53,25 @@ def _set_of(instance: str) -> tuple[int, tuple[int, ...]] | None:
 
 def changes(rows: list[dict[str, str]]) -> dict[tuple, dict[str, dict[str, list[float]]]]:
     """set -> objective -> method -> per-instance change (%) against fcfs."""
+    by = changes_by_instance(rows)
+    return {k: {o: {m: list(d.values()) for m, d in om.items()} for o, om in ko.items()}
+            for k, ko in by.items()}
+
+
+def changes_by_instance(rows: list[dict[str, str]]) -> dict[tuple, dict[str, dict[str, dict]]]:
+    """set -> objective -> method -> {instance: change (%) against fcfs}."""
     val: dict[tuple, float] = {}
     for r in rows:
         if r.get("status") in ("feasible", "optimal") and r.get("value"):
             val[(r["instance"], r["method"], r["objective"])] = float(r["value"])
-    out: dict[tuple, dict[str, dict[str, list[float]]]] = defaultdict(
-        lambda: defaultdict(lambda: defaultdict(list)))
+    out: dict[tuple, dict[str, dict[str, dict]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(dict)))
     for (inst, m, obj), v in val.items():
         f = val.get((inst, "fcfs", obj))
         key = _set_of(inst)
         if f is None or key is None:
             continue
-        out[key][obj][m].append(100.0 * (v - f) / f)
+        out[key][obj][m][inst] = 100.0 * (v - f) / f
     return out
 
 
@@ -87,30 +94,35 @@ def best_constructive(c: dict[str, list[float]]) -> tuple[str, float] | None:
 
 def target1_lines(ch: dict, n_inst: dict, keys: list) -> list[str]:
     """Target 1 of issue 12, per objective and set: the margin of each policy over the best
-    non-learned constructive method (module docstring), and which sets it wins."""
+    non-learned constructive method (module docstring) with its paired standard error over the
+    instances both ran on, and which sets it wins. ``ch``: :func:`changes_by_instance`."""
     L = ["## Target 1 (issue 12): each policy against the best non-learned constructive method",
          "", "Margin = the best constructive method's mean change minus the policy's, in points "
-         f"(positive: the policy is better). Target: at least {TARGET_MARGIN:g} points at 40 "
-         "tickets, 8/8/3/2, and better than the best method in every other set.", ""]
+         "(positive: the policy is better); SE: its standard error over the instances "
+         f"(paired). Target: at least {TARGET_MARGIN:g} points at 40 tickets, 8/8/3/2, and "
+         "better than the best method in every other set.", ""]
     for obj in ("cmax", "csum"):
         L += [f"### {obj}", "",
               "| tickets | agents | instances | best constructive | its change | "
-              + " | ".join(f"{p} | margin" for p in POLICIES) + " |",
+              + " | ".join(f"{p} | margin (SE)" for p in POLICIES) + " |",
               "| --- | --- | --- | --- | --- | " + " | ".join("--- | ---" for _ in POLICIES)
               + " |"]
         wins: dict[str, list[bool]] = defaultdict(list)
         for k in keys:
             c = ch[k][obj]
-            best = best_constructive(c)
+            best = best_constructive({m: list(d.values()) for m, d in c.items()})
             if best is None:
                 continue
             cells = []
             for p in POLICIES:
-                if c.get(p):
-                    mp = float(np.mean(c[p]))
-                    cells.append(f"{mp:+.2f}% | {best[1] - mp:+.2f}")
+                both = sorted(set(c.get(p, {})) & set(c[best[0]]))
+                if both:
+                    d = np.array([c[best[0]][i] - c[p][i] for i in both])
+                    se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0
+                    mp = float(np.mean(list(c[p].values())))
+                    cells.append(f"{mp:+.2f}% | {float(d.mean()):+.2f} ({se:.2f})")
                     if k != (40, (8, 8, 3, 2)):
-                        wins[p].append(mp < best[1])
+                        wins[p].append(float(d.mean()) > 0)
                 else:
                     cells.append("- | -")
             L.append(f"| {k[0]} | {'/'.join(map(str, k[1]))} | {n_inst[k]} | `{best[0]}` | "
@@ -133,6 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     with open(args.results, newline="") as f:
         rows = list(csv.DictReader(f))
+    by_inst = changes_by_instance(rows)
     ch = changes(rows)
     n_inst = {k: len({r["instance"] for r in rows if _set_of(r["instance"]) == k}) for k in ch}
     lines = report_header("Table 1 beside the paper",
@@ -199,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
             f"- **{obj}, ls** (100 iterations from the best of the rules and greedy) is the best "
             f"method of its row in {frac('ls_best_' + obj)}.",
         ]
-    lines += ["", *target1_lines(ch, n_inst, keys), ""]
+    lines += ["", *target1_lines(by_inst, n_inst, keys), ""]
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
     return 0
