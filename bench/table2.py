@@ -8,10 +8,11 @@ thresholds of 20/15/10/7.5 minutes; per cell the mean regret against looking int
 
 Methods: ``--methods M1,M2`` runs each listed method for every objective; by default each
 objective gets its best dispatching rule (LPT for C_max, SPT for C_sum; the report checks which
-rule is best on the estimates) and the shipped learned policy ``policy`` (when torch is
-installed). The policy's hindsight solves run batched over the instances
-(``bench/batched.py``), and each group's plan at time 0 is solved once for all thresholds;
-the re-plans within one simulation depend on its execution and run one after the other.
+rule is best on the estimates) and the shipped learned policies ``policy`` and
+``policy-nd`` (:data:`matap.bench.presets.POLICIES`, when torch is installed). The
+policies' hindsight solves run batched over the instances (``bench/batched.py``), and each
+group's plan at time 0 is solved once for all thresholds; the re-plans within one simulation
+depend on its execution and run one after the other.
 Beside the paper's hindsight, ``best.csv`` holds the best plan known on the true times
 (:func:`best_known_value`), the reference of the ``vs best known`` rows. One true-time draw
 per (instance, variance), shared by all methods, objectives and thresholds (paired
@@ -281,7 +282,9 @@ def _methods(args) -> dict[str, list[str]]:
         for m in ms:
             registry.get(m)
         return {o: ms for o in objectives}
-    return {o: [DEFAULT_METHODS[o], *(["policy"] if _policy_available() else [])]
+    from .presets import POLICIES
+
+    return {o: [DEFAULT_METHODS[o], *(POLICIES if _policy_available() else [])]
             for o in objectives}
 
 
@@ -554,7 +557,7 @@ def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[st
            if limit else "."),
         "The paper's figures are those of its learned policy; ours are the methods named in "
         "each table (by default the best dispatching rule per objective and the shipped "
-        "policy `policy`).",
+        "policies `policy` and `policy-nd`).",
         "",
     ]
     for (method, obj) in sorted({(k[0], k[1]) for k in summ}, key=lambda x: (x[1], x[0])):

@@ -226,7 +226,7 @@ def test_replan_trend_holds_for_lpt_on_12_instances():
 
 
 def test_policy_beside_the_rules_batched_hindsight_and_best_known(folder, tmp_path):
-    """By default the policy runs beside the rules; its hindsight (batched over the instances)
+    """By default the policies run beside the rules; their hindsight (batched over the instances)
     is the value the one-by-one path computes; ``best_known`` is ls on the true times
     (recomputed here independently) and the ``vs best known`` regret uses the smaller of it and
     every method's hindsight, so it is never below what a plan on the true times allows."""
@@ -234,15 +234,16 @@ def test_policy_beside_the_rules_batched_hindsight_and_best_known(folder, tmp_pa
     out = tmp_path / "t2p"
     assert _bench("--instances", str(folder), "--out", str(out), "--objective", "cmax") == 0
     rows = _rows(out / "results.csv")
-    assert {r["method"] for r in rows} == {"lpt", "policy"} and not any(r["error"] for r in rows)
+    assert {r["method"] for r in rows} == {"lpt", "policy", "policy-nd"}
+    assert not any(r["error"] for r in rows)
     best = {(r["instance"], r["objective"], r["variance"]): float(r["best_known"])
             for r in _rows(out / "best.csv")}
     for r in rows:
-        if r["method"] != "policy" or r["threshold"] != "once":
+        if r["method"] not in ("policy", "policy-nd") or r["threshold"] != "once":
             continue
         est = Instance.load(folder / f"{r['instance']}.json")
         true = realize(est, r["variance"], table2.truth_seed(r["instance"], 0))
-        _, future = registry.replanning_solvers("policy", est)
+        _, future = registry.replanning_solvers(r["method"], est)
         from matap.plan import evaluate
         from matap.simulate import objective_of
 
@@ -262,4 +263,5 @@ def test_policy_beside_the_rules_batched_hindsight_and_best_known(folder, tmp_pa
         want = np.mean([100 * (a - b) / b for a, b in zip(real, ref, strict=True)])
         assert s["regret_best"] == pytest.approx(want) and s["regret_best"] >= -1e-9
     text = (out / "report.md").read_text()
-    assert "method `policy`" in text and "ours vs best known" in text
+    assert "method `policy`" in text and "method `policy-nd`" in text
+    assert "ours vs best known" in text
