@@ -93,9 +93,10 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     # same plans as running every scheduled pass at once)
     lazy = lazy and agent_rule == "join"
     step = 0
-    ht = ha = None
+    ht = torch.zeros(env.B, env.T, model.cfg.dim, device=dv)
+    ha = None
     pend = None  # (observation, ids) of each row's last scheduled pass
-    fresh = None  # (B,) rows whose embeddings are those of that pass
+    fresh = torch.zeros(env.B, dtype=torch.bool, device=dv)  # rows with that pass's embeddings
     R = int((REENCODE_TASKS if agent_rule == "join" else 0) if reencode_tasks is None
             else reencode_tasks)
     if R < 0:
@@ -113,17 +114,10 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
                 if model.cfg.random_ids:
                     ids = (uniform(keys, step, STREAM_IDS, 2 * t_idx),
                            uniform(keys, step, STREAM_IDS, 2 * a_idx + 1))
-                every = bool(sched.all())
-                pend = (obs, ids) if every or pend is None else _merge(pend, (obs, ids), sched)
-                if fresh is None:
-                    fresh = torch.zeros(env.B, dtype=torch.bool, device=dv)
+                pend = (obs, ids) if bool(sched.all()) else _merge(pend, (obs, ids), sched)
                 fresh &= ~sched
-                gap = torch.full_like(due, k)
-                if R > 0:
-                    gap = torch.clamp(obs.task_mask.sum(1) // R, min=k)
+                gap = torch.clamp(obs.task_mask.sum(1) // R, min=k) if R else k
                 due = torch.where(sched, step + gap, due)
-                if ht is None:
-                    ht = torch.zeros(env.B, env.T, model.cfg.dim, device=dv)
             ok = nondelay_set(env, obs.valid, obs.est) if nondelay else obs.valid
             need = ~fresh & ((ok.sum(1) > 1) if lazy else torch.ones_like(fresh))
             if bool(need.any()):
@@ -163,20 +157,17 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
 
 
 def _merge(pend: tuple, new: tuple, rows: torch.Tensor) -> tuple:
-    """The pending pass inputs with those of ``new`` on the (B,) bool ``rows``."""
+    """The pending pass inputs with those of ``new`` on the (B,) bool ``rows`` (both from
+    scheduled steps, so both carry the agent-task features and the earliest starts)."""
     (o, ids), (n, nids) = pend, new
 
-    def pick(a: torch.Tensor | None, b: torch.Tensor | None) -> torch.Tensor | None:
-        if a is None or b is None:
-            return b
+    def pick(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         return torch.where(rows.view(-1, *([1] * (a.dim() - 1))), b, a)
 
     obs = Obs(pick(o.task_x, n.task_x), pick(o.agent_x, n.agent_x), pick(o.at_x, n.at_x),
               pick(o.task_mask, n.task_mask), n.agent_mask, pick(o.valid, n.valid), None,
               pick(o.est, n.est), n.version)
-    if ids is None or nids is None:
-        return obs, nids
-    return obs, (pick(ids[0], nids[0]), pick(ids[1], nids[1]))
+    return obs, None if nids is None else (pick(ids[0], nids[0]), pick(ids[1], nids[1]))
 
 
 def _encode_rows(model: PolicyNet, pend: tuple, tt_static: torch.Tensor, inst_of: torch.Tensor,

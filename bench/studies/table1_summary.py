@@ -53,7 +53,11 @@ def _set_of(instance: str) -> tuple[int, tuple[int, ...]] | None:
 
 def changes(rows: list[dict[str, str]]) -> dict[tuple, dict[str, dict[str, list[float]]]]:
     """set -> objective -> method -> per-instance change (%) against fcfs."""
-    by = changes_by_instance(rows)
+    return _lists(changes_by_instance(rows))
+
+
+def _lists(by: dict) -> dict[tuple, dict[str, dict[str, list[float]]]]:
+    """:func:`changes_by_instance` without the instance names."""
     return {k: {o: {m: list(d.values()) for m, d in om.items()} for o, om in ko.items()}
             for k, ko in by.items()}
 
@@ -92,10 +96,11 @@ def best_constructive(c: dict[str, list[float]]) -> tuple[str, float] | None:
     return m, means[m]
 
 
-def target1_lines(ch: dict, n_inst: dict, keys: list) -> list[str]:
+def target1_lines(ch: dict, by_inst: dict, n_inst: dict, keys: list) -> list[str]:
     """Target 1 of issue 12, per objective and set: the margin of each policy over the best
     non-learned constructive method (module docstring) with its paired standard error over the
-    instances both ran on, and which sets it wins. ``ch``: :func:`changes_by_instance`."""
+    instances both ran on, and which sets it wins. ``ch``: :func:`changes`, ``by_inst``:
+    :func:`changes_by_instance` of the same rows."""
     L = ["## Target 1 (issue 12): each policy against the best non-learned constructive method",
          "", "Margin = the best constructive method's mean change minus the policy's, in points "
          "(positive: the policy is better); SE: its standard error over the instances "
@@ -109,8 +114,8 @@ def target1_lines(ch: dict, n_inst: dict, keys: list) -> list[str]:
               + " |"]
         wins: dict[str, list[bool]] = defaultdict(list)
         for k in keys:
-            c = ch[k][obj]
-            best = best_constructive({m: list(d.values()) for m, d in c.items()})
+            c = by_inst[k][obj]
+            best = best_constructive(ch[k][obj])
             if best is None:
                 continue
             cells = []
@@ -146,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     with open(args.results, newline="") as f:
         rows = list(csv.DictReader(f))
     by_inst = changes_by_instance(rows)
-    ch = changes(rows)
+    ch = _lists(by_inst)
     n_inst = {k: len({r["instance"] for r in rows if _set_of(r["instance"]) == k}) for k in ch}
     lines = report_header("Table 1 beside the paper",
                           study_command("matap.bench.studies.table1_summary", argv))
@@ -212,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
             f"- **{obj}, ls** (100 iterations from the best of the rules and greedy) is the best "
             f"method of its row in {frac('ls_best_' + obj)}.",
         ]
-    lines += ["", *target1_lines(by_inst, n_inst, keys), ""]
+    lines += ["", *target1_lines(ch, by_inst, n_inst, keys), ""]
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
     return 0
