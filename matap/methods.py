@@ -85,6 +85,7 @@ METHODS: dict[str, str] = {
     "ls": "matap.heuristics.local_search:solve",
     # exact models (formulations/)
     "enum": "matap.formulations.enum:solve",
+    "bnb": "matap.formulations.bnb:solve",  # branch and bound with state dominance
     "cpsat": "matap.formulations.cpsat:solve",
     "mip": "matap.formulations.mip:solve_cbc",
     "mip-highs": "matap.formulations.mip:solve_highs",

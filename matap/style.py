@@ -33,6 +33,7 @@ METHOD_COLOURS: dict[str, str] = {
     "mip": "#7F7F7F",           # grey
     "mip-highs": "#8C564B",     # brown
     "enum": "#B8860B",          # dark gold
+    "bnb": "#1F78B4",           # mid blue (branch and bound with state dominance)
     "seq-exact": "#6A3D9A",     # dark violet (single-agent sequencing)
     "seq-ls": "#FDBF6F",        # light orange (single-agent sequencing)
     "pooled": "#4D4D4D",        # dark grey (exact/relaxation, one pool per skill)
@@ -41,7 +42,7 @@ METHOD_MARKERS: dict[str, str] = {
     "fcfs": "o", "spt": "v", "lpt": "^", "greedy": "s", "insertion": "P", "ls": "D", "lns": "X",
     "policy": "*", "policy-sample": "h", "policy-nd": "*",
     "policy-nd-sample": "h", "cpsat": "o", "mip": "s", "mip-highs": "d", "enum": "x",
-    "seq-exact": "p", "seq-ls": "<", "pooled": ">",
+    "bnb": "+", "seq-exact": "p", "seq-ls": "<", "pooled": ">",
 }
 _RESERVE = ("#1B9E77", "#D95F02", "#7570B3", "#E7298A", "#66A61E", "#E6AB02", "#A6761D",
             "#1F78B4", "#B2DF8A", "#FB9A99")

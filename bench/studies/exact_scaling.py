@@ -88,6 +88,25 @@ def run_one(n: int, seed: int, method: str, objective: str, time_limit: float,
     }
 
 
+#: issue 15's targets: every seed proven up to this many tickets (60 s, this CPU)
+TARGETS = {"cmax": 12, "csum": 10}
+
+
+def largest_proven(by: dict, sizes: list[int], seeds: list[int], methods: list[str],
+                   objective: str) -> int | None:
+    """The largest N such that every size up to N (of ``sizes``) has every seed proven optimal
+    by at least one of ``methods``; None when the first size already fails."""
+    out = None
+    for n in sizes:
+        ok = all(any((n, s, m, objective) in by
+                     and by[(n, s, m, objective)]["status"] == "optimal" for m in methods)
+                 for s in seeds)
+        if not ok:
+            break
+        out = n
+    return out
+
+
 def _fnum(x: str) -> float | None:
     return float(x) if x not in ("", None) else None
 
@@ -186,11 +205,17 @@ def write_report(rows: list[dict[str, str]], out: Path, *, command: str, note: s
             lines += [f"Target (CP-SAT proves 6-ticket instances in a median under 10 s): "
                       f"median {'>' + str(time_limit) if med == float('inf') else f'{med:.2f}'}"
                       f" s over {len(cp)} seeds, {verdict}.", ""]
-        largest = [n for n in sizes
-                   if all((n, s, "cpsat", obj) in by and by[(n, s, "cpsat", obj)]["status"]
-                          == "optimal" for s in seeds)]
-        if largest:
-            lines += [f"Largest size where CP-SAT proved every seed: {max(largest)} tickets.", ""]
+        for m in methods:
+            largest = largest_proven(by, sizes, seeds, [m], obj)
+            if largest is not None:
+                lines += [f"Largest size up to which `{m}` proved every seed: {largest} "
+                          "tickets.", ""]
+        if len(methods) > 1:
+            largest = largest_proven(by, sizes, seeds, methods, obj)
+            if largest is not None:
+                lines += [f"Largest size up to which some method proved every seed: {largest} "
+                          f"tickets (issue 15's target for `{obj}`: "
+                          f"{TARGETS.get(obj, '?')} tickets).", ""]
     lines += ["## Rows not in this report", ""]
     lines += ([f"- {x}" for x in missing] if missing else ["None missing: every planned run "
                                                           "is here or was skipped by the stop "
@@ -211,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sizes", default="2-12", help="tickets, e.g. 2-12 or 2,4,6")
     p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--methods", default="cpsat,mip-highs,mip")
+    p.add_argument("--methods", default="cpsat,bnb,mip-highs,mip")
     p.add_argument("--objectives", default="cmax,csum")
     p.add_argument("--time-limit", type=float, default=60.0)
     p.add_argument("--workers", type=int, default=None, help="cpsat threads (default: cores)")
