@@ -429,8 +429,6 @@ class _Search:
     def _run(self, placed: int, free: list, pos: list, bound: list, cost: float,
              actions: list) -> None:
         self.nodes += 1
-        if (self.nodes & 7) == 0 and time.perf_counter() > self.deadline:
-            self.complete = False
         if not self.complete:
             return
         if placed == (1 << self.T) - 1:
@@ -439,6 +437,9 @@ class _Search:
                 self.best_actions = list(actions)
             return
         for z, v, agents in self._children(placed, free, pos, bound):
+            if time.perf_counter() > self.deadline:  # a child costs ms on large instances
+                self.complete = False
+                return
             nc = cost + z if self.obj == "csum" else max(cost, z)
             if self._leq(self.best, nc):
                 self.cut_bound += 1
