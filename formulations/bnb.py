@@ -437,7 +437,9 @@ class _Search:
                 self.best_actions = list(actions)
             return
         for z, v, agents in self._children(placed, free, pos, bound):
-            if time.perf_counter() > self.deadline:  # a child costs ms on large instances
+            # before every child (one costs ms on large instances); freeing the store after
+            # the search takes about a microsecond per entry, inside the caller's limit too
+            if time.perf_counter() > self.deadline - 1e-6 * self.n_memo:
                 self.complete = False
                 return
             nc = cost + z if self.obj == "csum" else max(cost, z)
