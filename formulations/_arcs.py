@@ -128,6 +128,19 @@ def arc_structure(inst: Instance) -> ArcStructure:
     return ArcStructure(tasks, first, arcs, last, fixed, before, order)
 
 
+def min_transfer_in(inst: Instance) -> np.ndarray:
+    """(A, T): the cheapest transfer agent a can make into task t from any other task (inf
+    with a single task)."""
+    A, T = inst.n_agents, inst.n_tasks
+    out = np.full((A, T), np.inf)
+    if T > 1:
+        for a in range(A):
+            m = inst.agent_transfer(a).astype(float)
+            np.fill_diagonal(m, np.inf)
+            out[a] = m.min(axis=0)
+    return out
+
+
 def blocks(inst: Instance, s: int) -> list[list[int]]:
     """The maximal precedence chains on skill s among the tasks that require s (single tasks
     included), each in chain order. One agent of skill s does a whole block without a break."""

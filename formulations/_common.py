@@ -21,6 +21,7 @@ from ._arcs import (
     arc_structure,
     blocks,
     canonical_plan,
+    min_transfer_in,
     plan_from_successors,
 )
 from ._results import ceil_tol, close, infeasible_result, quiet_stdout, trivial_result
@@ -38,7 +39,8 @@ from .bounds import SkillLoad, skill_loads
 __all__ = [
     "FAST_METHODS", "START", "STOP", "ArcStructure", "SkillLoad", "TimeData", "arc_structure",
     "blocks", "canonical_plan", "ceil_tol", "close", "completion_caps", "earliest_starts",
-    "feasibility_precheck", "hint_time", "infeasible_result", "left_shift", "plan_from_successors",
+    "feasibility_precheck", "hint_time", "infeasible_result", "left_shift", "min_transfer_in",
+    "plan_from_successors",
     "quiet_stdout", "safe_horizon", "skill_loads", "start_plan", "tails", "topological_order",
     "topological_plan_order", "trivial_result", "twin_classes", "upper_bound_plan",
 ]

@@ -42,7 +42,7 @@ What keeps it small:
 
 The result is ``optimal`` when the search ends (the bound is the value), else the best plan
 found with the root bound. ``memo_limit`` caps the stored states (past it no new state is
-stored: the search stays exact, only with less pruning). Cost: Python, about 0.4 ms a node on
+stored: the search stays exact, only with less pruning). Cost: Python, 0.3-0.4 ms a node on
 this project's 2-core machine; the dominance store holds one entry per state kept.
 """
 
@@ -94,15 +94,10 @@ class _Search:
         self.twin = [int(x) for x in twin_representative(inst)]
         # am[a][p + 1][v]: the least transfer a needs into v, from position p (-1: its initial
         # task) or from any task it may do first
-        self.am = []
-        for a in range(A):
-            m = np.asarray(self.tr[a], dtype=float).copy()
-            if T:
-                np.fill_diagonal(m, np.inf)
-            min_in = m.min(axis=0).tolist() if T > 1 else [INF] * T
-            rows = [[min(self.init[a][v], min_in[v]) for v in range(T)]]
-            rows += [[min(self.tr[a][p][v], min_in[v]) for v in range(T)] for p in range(T)]
-            self.am.append(rows)
+        min_in = C.min_transfer_in(inst)
+        self.am = [np.minimum(np.vstack([inst.initial_transfer[a][None, :],
+                                         inst.agent_transfer(a)]), min_in[a]).tolist()
+                   for a in range(A)]
         # the least transfer along a link p -> v (whichever agent of its skill)
         self.link = {}
         for v in range(T):
@@ -128,11 +123,13 @@ class _Search:
                 for u in b:
                     tail[u] = b[-1]
             self.blk[s] = lst
-        # location classes: positions with the same transfers to every task, per agent
+        # location classes: positions with the same transfers to every task, per agent (the
+        # first such position names the class)
         self.loc = []
         for a in range(A):
-            seen: dict[tuple, int] = {}
-            self.loc.append([seen.setdefault(tuple(self.tr[a][p]), p) for p in range(T)])
+            _u, first, inv = np.unique(inst.agent_transfer(a), axis=0, return_index=True,
+                                       return_inverse=True)
+            self.loc.append(first[inv.ravel()].tolist())
         # agents in twin classes (one list per class, singletons included), for the state key
         grp: dict[int, list[int]] = {}
         for a in range(A):
@@ -168,8 +165,9 @@ class _Search:
     # ------------------------------------------------------------------ bounds
     def lower_bound(self, placed: int, free: list, pos: list, bound: list, cost: float,
                     stop: float = INF) -> float:
-        """A lower bound on the objective of every completion of the node; it returns as soon
-        as the bound reaches ``stop`` (the incumbent: the node is cut either way)."""
+        """A lower bound on the objective of every completion of the node, the cheap bounds
+        first, the exact two-agent block programme last; it returns as soon as the bound
+        reaches ``stop`` (the incumbent: the node is cut either way)."""
         R = [v for v in self.topo if not (placed >> v) & 1]
         if not R:
             return cost
@@ -231,13 +229,21 @@ class _Search:
         stop = stop - cost
         if self._leq(stop, best):
             return cost + best
+        block_jobs = {}  # skill -> its block relaxation over all its remaining tasks
         for s in self.multi:
             Rs = [v for v in R if reqset[v][s]]
-            if Rs:
-                best = max(best, tot - sum([zlb[v] for v in Rs])
-                           + self._multi_bound(s, Rs, placed, free, pos, bound, zlb))
-                if self._leq(stop, best):
-                    return cost + best
+            if not Rs:
+                continue
+            z = sum([zlb[v] for v in Rs])
+            if s in self.blk:
+                g, mach, jobs = self._block_jobs(s, set(Rs), placed, free, pos, bound, zlb)
+                block_jobs[s] = (z, g, mach, jobs)
+                x = g + _weighted_starts(mach, jobs)
+            else:
+                x = self._multi_bound(s, Rs, placed, free, pos, bound, zlb)
+            best = max(best, tot - z + max(x, z))
+            if self._leq(stop, best):
+                return cost + best
         singles = []
         for s in self.single:
             a = ags[s][0]
@@ -260,14 +266,10 @@ class _Search:
             best = max(best, tot - z1 + g)
             if self._leq(stop, best):
                 return cost + best
-        if stop < INF:  # the cheap bounds did not cut: the exact two-agent block bound
-            for s in self.blk:
-                if len(ags[s]) != 2:
-                    continue
-                Rs = [v for v in R if reqset[v][s]]
-                z = sum([zlb[v] for v in Rs])
-                x = self._block_bound(s, set(Rs), placed, free, pos, bound, zlb, exact=True)
-                best = max(best, tot - z + max(x, z))
+        # the cheap bounds did not cut: the two-agent block relaxations, solved exactly
+        for z, g, mach, jobs in block_jobs.values():
+            if len(mach) == 2 and jobs and len(jobs) <= DP_MAX_JOBS:
+                best = max(best, tot - z + max(g + _two_agent_dp(mach, jobs), z))
                 if self._leq(stop, best):
                     return cost + best
         for s1, g1, z1, _rs in singles:
@@ -300,12 +302,19 @@ class _Search:
         return g if g > zsum else zsum
 
     def _block_bound(self, s: int, Q: set, placed: int, free: list, pos: list, bound: list,
-                     zlb: dict, exact: bool = False) -> float:
-        """Sum of z over Q: tasks of started blocks by their own bounds; each unstarted block
-        is one job (its least entry transfer plus its length) on the agents of s, and its Q
-        tasks end at the block's start plus their offsets in it. The starts, weighted by the
-        number of Q tasks, are bounded level by level: sum_j w_j S_j = sum_k sum_{w_j >= k}
-        S_j, each level by the SPT list schedule of its jobs alone."""
+                     zlb: dict) -> float:
+        """A lower bound on the sum of z over Q: :meth:`_block_jobs`, the weighted starts by
+        :func:`_weighted_starts`."""
+        g, mach, jobs = self._block_jobs(s, Q, placed, free, pos, bound, zlb)
+        return g + _weighted_starts(mach, jobs)
+
+    def _block_jobs(self, s: int, Q: set, placed: int, free: list, pos: list, bound: list,
+                    zlb: dict) -> tuple[float, list, list]:
+        """The block relaxation of the sum of z over Q: (g, agents' free times sorted, jobs
+        (length, entry, weight) sorted). Tasks of started blocks count by their own bounds;
+        each unstarted block is one job (its least entry transfer plus its length) on the
+        agents of s, and its Q tasks end at the block's start plus their offsets in it, so the
+        sum is g (those bounds and offsets) plus sum_j w_j S_j, w_j its number of Q tasks."""
         am = self.am
         tail = self.blk_tail[s]
         mach, rws = [], []
@@ -335,16 +344,9 @@ class _Search:
             if w:
                 sig = min([r[h] for r in rws])
                 jobs.append((sig + length, sig, w))
-        if not jobs:
-            return g
         jobs.sort()
         mach.sort()
-        lev = 0.0
-        for k in range(1, max(j[2] for j in jobs) + 1):
-            lev += _spt_sum(list(mach), [(p, sig) for p, sig, w in jobs if w >= k], starts=True)
-        if exact and len(mach) == 2 and len(jobs) <= DP_MAX_JOBS:
-            return g + max(lev, _two_agent_dp(mach, jobs))
-        return g + max(lev, _eei(mach, jobs))
+        return g, mach, jobs
 
     # ------------------------------------------------------------------ dominance
     def _dominated(self, placed: int, free: list, pos: list, bound: list, cost: float) -> bool:
@@ -470,8 +472,7 @@ class _Search:
 
     def search(self) -> _Search:
         node = self.root()
-        # every bound, the exact block programme included (a finite stop asks for it)
-        self.root_bound = self.lower_bound(*node, stop=sys.float_info.max)
+        self.root_bound = self.lower_bound(*node)
         old = sys.getrecursionlimit()
         sys.setrecursionlimit(max(old, 4 * self.T + 200))
         try:
@@ -512,6 +513,19 @@ def _two_agent_dp(mach: list, jobs: list) -> float:
         tot += p
         states = new
     return min(states.values())
+
+
+def _weighted_starts(mach: list, jobs: list) -> float:
+    """A lower bound on sum_j w_j S_j for jobs (length, entry, weight; sorted) on identical
+    agents free at ``mach`` (sorted): level by level (sum_j w_j S_j = sum_k sum_{w_j >= k}
+    S_j, each level by the SPT list schedule of its jobs alone) and Eastman, Even and Isaacs'
+    bound, the larger. 0 without jobs."""
+    if not jobs:
+        return 0.0
+    lev = 0.0
+    for k in range(1, max(j[2] for j in jobs) + 1):
+        lev += _spt_sum(list(mach), [(p, sig) for p, sig, w in jobs if w >= k], starts=True)
+    return max(lev, _eei(mach, jobs))
 
 
 def _eei(mach: list, jobs: list) -> float:

@@ -28,17 +28,7 @@ from matap.instance import Instance
 from matap.mdp import State
 from matap.result import Result
 
-
-def _min_in(inst: Instance) -> np.ndarray:
-    """(A, T): cheapest transfer into t for agent a, from any other task."""
-    A, T = inst.n_agents, inst.n_tasks
-    out = np.full((A, T), np.inf)
-    if T > 1:
-        for a in range(A):
-            m = inst.agent_transfer(a).copy()
-            np.fill_diagonal(m, np.inf)
-            out[a] = m.min(axis=0)
-    return out
+from ._arcs import min_transfer_in
 
 
 class _Search:
@@ -48,7 +38,7 @@ class _Search:
         self.deadline = deadline
         self.node_limit = node_limit
         self.twins = twin_representative(inst)
-        self.min_in = _min_in(inst)
+        self.min_in = min_transfer_in(inst)
         self.best = np.inf
         self.best_actions: list | None = None
         self.nodes = 0
