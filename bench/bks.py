@@ -432,7 +432,7 @@ def run(args) -> int:
     methods = list(DEFAULT_METHODS) if args.methods is None else [
         m for m in args.methods.split(",") if m]  # --methods "": the bounds only
     for m in methods:
-        if m not in registry.METHODS:
+        if m not in registry.METHODS and m not in registry.ALIASES:
             raise MatapInputError(f"--methods: unknown method {m!r}")
     objectives = [args.objective] if args.objective else list(OBJECTIVES)
     for o in objectives:

@@ -110,9 +110,15 @@ def _policy_available() -> bool:
     return True
 
 
-#: the learned methods every preset runs where torch is installed: the shipped policy and the
-#: layout-2 non-delay policy (``learned/README.md``), both greedy
-POLICIES = ["policy", "policy-nd"]
+#: the learned methods every preset runs where torch is installed: the shipped policy, greedy
+#: non-delay decoding (``learned/README.md``; ``policy-paper``, the paper's action space, runs
+#: only where asked with ``--methods``)
+POLICIES = ["policy"]
+
+
+#: the policy in the paper's action space (every valid task; ``policy`` before session 9): run
+#: beside ``policy`` on the Table 1 grid only, where the paper's own method is reproduced
+PAPER_POLICY = "policy-paper"
 
 
 def _policies() -> list[str]:
@@ -141,14 +147,16 @@ def default() -> Preset:
 
 def table1(count: int = 128) -> Preset:
     """The paper's Table 1 grid at its size: 9 sets of 128 instances; the three readings of the
-    rules, greedy, ls (an iteration budget, so that a rerun gives the same plans) and the
-    policies (:data:`POLICIES`). CP-SAT is left out: at 10 s per run it alone would take
+    rules, greedy, ls (an iteration budget, so that a rerun gives the same plans), the
+    policies (:data:`POLICIES`) and the paper's decoding (:data:`PAPER_POLICY`). CP-SAT is left
+    out: at 10 s per run it alone would take
     6.4 h per objective on this 2-core machine. The 40-ticket sets run first and 200 tickets
     last (the longest)."""
     parts = []
     options = {}
     order = sorted(PAPER_TABLE1, key=lambda k: (k[0] != 40, k[0]))
-    methods = tuple(READINGS + ["greedy", "ls"] + _policies())
+    methods = tuple(READINGS + ["greedy", "ls"] + _policies()
+                    + ([PAPER_POLICY] if _policies() else []))
     for tickets, ag in order:
         s = InstanceSet(f"t1-{tickets}t-{'x'.join(map(str, ag))}", tickets, _agents(*ag), count,
                         20_000 + 1000 * tickets + sum(ag))

@@ -8,8 +8,8 @@ thresholds of 20/15/10/7.5 minutes; per cell the mean regret against looking int
 
 Methods: ``--methods M1,M2`` runs each listed method for every objective; by default each
 objective gets its best dispatching rule (LPT for C_max, SPT for C_sum; the report checks which
-rule is best on the estimates) and the shipped learned policies ``policy`` and
-``policy-nd`` (:data:`matap.bench.presets.POLICIES`, when torch is installed). The
+rule is best on the estimates) and the shipped learned policy ``policy``
+(:data:`matap.bench.presets.POLICIES`, when torch is installed). The
 policies' hindsight solves run batched over the instances (``bench/batched.py``), and each
 group's plan at time 0 is solved once for all thresholds; the re-plans within one simulation
 depend on its execution and run one after the other.
@@ -22,6 +22,7 @@ Output (``--out``, default ``reports/table2``): ``results.csv`` with one row per
 method, objective, variance, threshold), committed as groups finish; a rerun with the same
 arguments skips every row already there (so ``--methods policy`` later adds the policy's rows
 to the same table), and refuses rows made with another ``--seed`` (their ``truth_seed``);
+``--redo M1,M2`` drops the stored rows of those methods first;
 ``best.csv`` (per seed), ``rules.csv`` (the rule check), ``report.md``, ``regret.png``. The
 three tables are :class:`~matap.bench.store.ResultStore` tables: the folder is locked while a
 run writes, a torn row of a killed run is dropped and computed again.
@@ -310,6 +311,7 @@ def run(args: Any) -> int:
     if args.limit_instances is not None and args.limit_instances < 1:
         raise MatapInputError(f"--limit-instances: must be >= 1, got {args.limit_instances}")
     methods = _methods(args)
+    redo = frozenset(_redo(args))
     out = Path(args.out or "reports/table2")
     out.mkdir(parents=True, exist_ok=True)
     from .header import command_line
@@ -338,8 +340,22 @@ def run(args: Any) -> int:
 
     from .store import ResultStore
 
-    with ResultStore(out, COLUMNS, KEY, valid=_complete) as results:
+    with ResultStore(out, COLUMNS, KEY, valid=_complete,
+                     drop=lambda r: r["method"] in redo) as results:
         return _run_rows(args, out, sets, methods, command, results)
+
+
+def _redo(args: Any) -> list[str]:
+    """``--redo M1,M2``: the methods whose stored rows (every instance, objective, variance and
+    threshold) are dropped before the run, so the run computes them again where it runs them
+    and the report no longer shows them where it does not (e.g. a renamed method)."""
+    text = getattr(args, "redo", None)
+    if text is None:
+        return []
+    ms = [m.strip() for m in text.split(",") if m.strip()]
+    if not ms:
+        raise MatapInputError("--redo: empty list")
+    return ms
 
 
 def _run_rows(args: Any, out: Path, sets: dict[str, dict[str, Path]],
@@ -557,7 +573,7 @@ def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[st
            if limit else "."),
         "The paper's figures are those of its learned policy; ours are the methods named in "
         "each table (by default the best dispatching rule per objective and the shipped "
-        "policies `policy` and `policy-nd`).",
+        "policy `policy`, greedy non-delay decoding).",
         "",
     ]
     for (method, obj) in sorted({(k[0], k[1]) for k in summ}, key=lambda x: (x[1], x[0])):

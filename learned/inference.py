@@ -1,10 +1,13 @@
-"""Inference with the learned policy: ``policy`` (greedy) and ``policy-sample`` (best of K).
+"""Inference with the learned policy: ``policy`` (greedy) and ``policy-sample`` (best of K),
+both with non-delay decoding, and ``policy-paper`` / ``policy-paper-sample`` (every valid task,
+the paper's action space).
 
 Both go through :func:`solve_many`, which builds the plans of many instances at once in the
 batched env (:mod:`matap.learned.env`) and so is the function to use for benchmarks. Torch is
 imported by this module only (``matap.cli`` and the other methods never import it).
 
-Default checkpoint: the shipped one for the objective, ``learned/checkpoints/<objective>.pt``.
+Default checkpoint: the shipped one for the objective and the decoding,
+``learned/checkpoints/<objective>-nd.pt`` (non-delay) or ``<objective>.pt`` (paper).
 """
 
 from __future__ import annotations
@@ -35,8 +38,9 @@ _MODELS: dict[tuple[str, str], PolicyNet] = {}
 
 
 def default_checkpoint(objective: str, nondelay: bool = False) -> Path:
-    """The shipped checkpoint of ``objective``; for non-delay decoding (``policy-nd``) the one
-    trained with it, ``<objective>-nd.pt``, where it is shipped (else the plain one)."""
+    """The shipped checkpoint of ``objective``; for non-delay decoding (``policy``) the one
+    trained with it, ``<objective>-nd.pt``, where it is shipped (else the plain one, which
+    ``policy-paper`` uses)."""
     if nondelay and (CHECKPOINT_DIR / f"{objective}-nd.pt").is_file():
         return CHECKPOINT_DIR / f"{objective}-nd.pt"
     return CHECKPOINT_DIR / f"{objective}.pt"
@@ -83,8 +87,9 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
                reencode_tasks: int | None = None) -> list[Result]:
     """Solve every instance with the policy, batched; one :class:`Result` per instance.
 
-    ``samples`` None: greedy decoding (method ``policy``); K >= 1: K sampled constructions per
-    instance plus the greedy one, the best kept (method ``policy-sample``). Status
+    ``samples`` None: greedy decoding; K >= 1: K sampled constructions per instance plus the
+    greedy one, the best kept (methods ``policy`` / ``policy-sample`` with ``nondelay``,
+    ``policy-paper`` / ``policy-paper-sample`` without). Status
     ``feasible`` (``infeasible`` without plan when an instance has no feasible plan,
     ``unknown`` when the completability search of the safe mode could not decide).
     ``time_s`` of each result is its share of the batch's wall time. A plan is a function of
@@ -95,7 +100,7 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
     the best of 1.0 / 0.3 / 0.1 on 8 instances, see ``reports/policy.md``).
     ``threads``: torch threads during the call (default ``$MATAP_TORCH_THREADS`` or 1: on the
     shared 2-core CPU two threads under load ran 14x slower than one, ``learned/README.md``).
-    ``nondelay``: non-delay decoding (methods ``policy-nd`` / ``policy-nd-sample``): every
+    ``nondelay``: non-delay decoding (methods ``policy`` / ``policy-sample``): every
     construction, greedy and sampled, chooses its task among the valid tasks that can start
     earliest (:func:`matap.learned.rollout.construct`). ``reencode_tasks``: the interval's
     growth with the tasks left (:func:`~matap.learned.rollout.construct`; None: its default,
@@ -126,8 +131,8 @@ def _solve_many(instances: Sequence[Instance], objective: str,
     model = get_model(checkpoint, objective, dev, nondelay)
     S = model.cfg.n_skills
     out: list[Result | None] = [None] * len(instances)
-    method = ("policy" if samples is None else "policy-sample") if not nondelay else (
-        "policy-nd" if samples is None else "policy-nd-sample")
+    method = ("policy" if samples is None else "policy-sample") if nondelay else (
+        "policy-paper" if samples is None else "policy-paper-sample")
     ok = []
     for i, inst in enumerate(instances):
         if inst.n_skills != S:
@@ -200,67 +205,75 @@ def _timed(instances: Sequence[Instance], objective: str, **kw) -> list[Result]:
 
 def solve_greedy(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
                  checkpoint: str | Path | None = None, samples: int | None = None) -> Result:
-    """``policy``: greedy decoding with the checkpoint (``time_limit``/``samples`` unused)."""
-    return solve_many([inst], objective, checkpoint=checkpoint, seed=seed)[0]
+    """``policy``: greedy decoding restricted to the non-delay set (``nondelay`` of
+    :func:`solve_many`; default checkpoint ``<objective>-nd.pt``; ``time_limit``/``samples``
+    unused). Also registered as ``policy-nd``, its name before session 9."""
+    return solve_many([inst], objective, checkpoint=checkpoint, seed=seed, nondelay=True)[0]
 
 
 def solve_sample(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
                  checkpoint: str | Path | None = None, samples: int | None = None,
                  temperature: float | None = None) -> Result:
     """``policy-sample``: the best of the greedy plan and ``samples`` (default 16) sampled ones
-    (option ``temperature``, default :data:`DEFAULT_TEMPERATURE`)."""
-    return solve_many([inst], objective, checkpoint=checkpoint, seed=seed,
+    (option ``temperature``, default :data:`DEFAULT_TEMPERATURE`), non-delay decoding as
+    :func:`solve_greedy`. Also registered as ``policy-nd-sample``."""
+    return solve_many([inst], objective, checkpoint=checkpoint, seed=seed, nondelay=True,
                       **_sampling(samples, temperature))[0]
 
 
-def solve_greedy_nd(inst: Instance, objective: str, *, time_limit: float | None = None,
-                    seed: int = 0, checkpoint: str | Path | None = None,
-                    samples: int | None = None) -> Result:
-    """``policy-nd``: greedy decoding restricted to the non-delay set (``nondelay`` of
-    :func:`solve_many`; default checkpoint ``<objective>-nd.pt`` where shipped)."""
-    return solve_many([inst], objective, checkpoint=checkpoint, seed=seed, nondelay=True)[0]
+def solve_greedy_paper(inst: Instance, objective: str, *, time_limit: float | None = None,
+                       seed: int = 0, checkpoint: str | Path | None = None,
+                       samples: int | None = None) -> Result:
+    """``policy-paper``: greedy decoding over every valid task, the paper's action space
+    (default checkpoint ``<objective>.pt``, feature layout 1). It was ``policy`` until session 9;
+    :func:`solve_greedy` is stronger on every set measured (``learned/README.md``)."""
+    return solve_many([inst], objective, checkpoint=checkpoint, seed=seed)[0]
 
 
-def solve_sample_nd(inst: Instance, objective: str, *, time_limit: float | None = None,
-                    seed: int = 0, checkpoint: str | Path | None = None,
-                    samples: int | None = None, temperature: float | None = None) -> Result:
-    """``policy-nd-sample``: :func:`solve_sample` with non-delay decoding."""
-    return solve_many([inst], objective, checkpoint=checkpoint, seed=seed, nondelay=True,
+def solve_sample_paper(inst: Instance, objective: str, *, time_limit: float | None = None,
+                       seed: int = 0, checkpoint: str | Path | None = None,
+                       samples: int | None = None, temperature: float | None = None) -> Result:
+    """``policy-paper-sample``: :func:`solve_sample` with the decoding of
+    :func:`solve_greedy_paper`."""
+    return solve_many([inst], objective, checkpoint=checkpoint, seed=seed,
                       **_sampling(samples, temperature))[0]
 
 
 def solve_greedy_batch(instances: Sequence[Instance], objective: str, *,
                        time_limit: float | None = None, seed: int = 0,
                        checkpoint: str | Path | None = None,
-                       samples: int | None = None, nondelay: bool = False) -> list[Result]:
-    """The batch solve of ``policy`` (``bench/batched.py``; of ``policy-nd`` with
-    ``nondelay``): :func:`solve_greedy` of every instance in one batched call, each plan the one
-    it gives alone; ``time_s`` = the call's wall time (model loading and checks included)
-    shared out."""
+                       samples: int | None = None, nondelay: bool = True) -> list[Result]:
+    """The batch solve of ``policy`` (``bench/batched.py``; of ``policy-paper`` with
+    ``nondelay=False``): :func:`solve_greedy` of every instance in one batched call, each plan
+    the one it gives alone; ``time_s`` = the call's wall time (model loading and checks
+    included) shared out."""
     return _timed(instances, objective, checkpoint=checkpoint, seed=seed, nondelay=nondelay)
 
 
 def solve_sample_batch(instances: Sequence[Instance], objective: str, *,
                        time_limit: float | None = None, seed: int = 0,
                        checkpoint: str | Path | None = None, samples: int | None = None,
-                       temperature: float | None = None, nondelay: bool = False) -> list[Result]:
-    """The batch solve of ``policy-sample`` (of ``policy-nd-sample`` with ``nondelay``; see
-    :func:`solve_greedy_batch`)."""
+                       temperature: float | None = None, nondelay: bool = True) -> list[Result]:
+    """The batch solve of ``policy-sample`` (of ``policy-paper-sample`` with
+    ``nondelay=False``; see :func:`solve_greedy_batch`)."""
     return _timed(instances, objective, checkpoint=checkpoint, seed=seed, nondelay=nondelay,
                   **_sampling(samples, temperature))
 
 
-def solve_greedy_nd_batch(instances: Sequence[Instance], objective: str, **kw) -> list[Result]:
-    """The batch solve of ``policy-nd`` (:func:`solve_greedy_batch` with ``nondelay``)."""
-    return solve_greedy_batch(instances, objective, nondelay=True, **kw)
+def solve_greedy_paper_batch(instances: Sequence[Instance], objective: str,
+                             **kw) -> list[Result]:
+    """The batch solve of ``policy-paper`` (:func:`solve_greedy_batch`, every valid task)."""
+    return solve_greedy_batch(instances, objective, nondelay=False, **kw)
 
 
-def solve_sample_nd_batch(instances: Sequence[Instance], objective: str, **kw) -> list[Result]:
-    """The batch solve of ``policy-nd-sample`` (:func:`solve_sample_batch` with ``nondelay``)."""
-    return solve_sample_batch(instances, objective, nondelay=True, **kw)
+def solve_sample_paper_batch(instances: Sequence[Instance], objective: str,
+                             **kw) -> list[Result]:
+    """The batch solve of ``policy-paper-sample`` (:func:`solve_sample_batch`, every valid
+    task)."""
+    return solve_sample_batch(instances, objective, nondelay=False, **kw)
 
 
 solve_greedy.solve_batch = solve_greedy_batch  # type: ignore[attr-defined]
 solve_sample.solve_batch = solve_sample_batch  # type: ignore[attr-defined]
-solve_greedy_nd.solve_batch = solve_greedy_nd_batch  # type: ignore[attr-defined]
-solve_sample_nd.solve_batch = solve_sample_nd_batch  # type: ignore[attr-defined]
+solve_greedy_paper.solve_batch = solve_greedy_paper_batch  # type: ignore[attr-defined]
+solve_sample_paper.solve_batch = solve_sample_paper_batch  # type: ignore[attr-defined]

@@ -51,6 +51,7 @@ from matap.plan import Plan, evaluate
 from matap.result import Result
 
 __all__ = [
+    "ALIASES",
     "ENTRY_POINT_GROUP",
     "METHODS",
     "Method",
@@ -95,11 +96,17 @@ METHODS: dict[str, str] = {
     "seq-exact": "matap.formulations.trp:solve",  # bounded DP with a Lagrangian walk bound
     "seq-ls": "matap.heuristics.sequence:solve",  # GILS-RVND local search on blocks
     # learned policy (learned/): imports torch
+    # (non-delay decoding, the -nd checkpoints; the paper's action space is policy-paper)
     "policy": "matap.learned.inference:solve_greedy",
     "policy-sample": "matap.learned.inference:solve_sample",
-    "policy-nd": "matap.learned.inference:solve_greedy_nd",  # non-delay decoding, same weights
-    "policy-nd-sample": "matap.learned.inference:solve_sample_nd",
+    "policy-paper": "matap.learned.inference:solve_greedy_paper",
+    "policy-paper-sample": "matap.learned.inference:solve_sample_paper",
 }
+
+#: other names of built-in methods (``alias -> name``): the same function, options and plans;
+#: results and plans are labelled with the name asked for. ``policy-nd`` / ``policy-nd-sample``
+#: were the names of ``policy`` / ``policy-sample`` before session 9 (stored results, scripts).
+ALIASES = {"policy-nd": "policy", "policy-nd-sample": "policy-sample"}
 
 #: the parameters every method has; the others are its options
 COMMON = ("time_limit", "seed")
@@ -143,6 +150,8 @@ def _entry_points() -> dict[str, str]:
 def _target(name: str) -> str:
     if name in METHODS:
         return METHODS[name]
+    if name in ALIASES:
+        return METHODS[ALIASES[name]]
     if ":" in name:
         return name
     eps = _entry_points()

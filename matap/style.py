@@ -25,10 +25,10 @@ METHOD_COLOURS: dict[str, str] = {
     "insertion": "#66C2A5",     # teal
     "ls": "#0072B2",            # blue
     "lns": "#009E73",           # green
-    "policy": "#CC79A7",        # pink
-    "policy-sample": "#7B3294",  # purple
-    "policy-nd": "#E7298A",     # magenta (policy, non-delay decoding)
-    "policy-nd-sample": "#54278F",  # dark purple
+    "policy": "#E7298A",        # magenta (the shipped policy, non-delay decoding)
+    "policy-sample": "#54278F",  # dark purple
+    "policy-paper": "#CC79A7",  # pink (the paper's action space)
+    "policy-paper-sample": "#7B3294",  # purple
     "cpsat": "#000000",         # black
     "mip": "#7F7F7F",           # grey
     "mip-highs": "#8C564B",     # brown
@@ -40,8 +40,8 @@ METHOD_COLOURS: dict[str, str] = {
 }
 METHOD_MARKERS: dict[str, str] = {
     "fcfs": "o", "spt": "v", "lpt": "^", "greedy": "s", "insertion": "P", "ls": "D", "lns": "X",
-    "policy": "*", "policy-sample": "h", "policy-nd": "*",
-    "policy-nd-sample": "h", "cpsat": "o", "mip": "s", "mip-highs": "d", "enum": "x",
+    "policy": "*", "policy-sample": "h",
+    "policy-paper": "*", "policy-paper-sample": "h", "cpsat": "o", "mip": "s", "mip-highs": "d", "enum": "x",
     "bnb": "+", "seq-exact": "p", "seq-ls": "<", "pooled": ">",
 }
 _RESERVE = ("#1B9E77", "#D95F02", "#7570B3", "#E7298A", "#66A61E", "#E6AB02", "#A6761D",
@@ -52,7 +52,11 @@ FONT = {"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "xtick.labels
 
 
 def method_colour(method: str) -> str:
-    """The colour of ``method`` in every chart."""
+    """The colour of ``method`` in every chart (an alias, :data:`matap.methods.ALIASES`, has
+    its method's)."""
+    from matap.methods import ALIASES
+
+    method = ALIASES.get(method, method)
     base = method.split("+")[0]
     if method in METHOD_COLOURS:
         return METHOD_COLOURS[method]
@@ -62,6 +66,9 @@ def method_colour(method: str) -> str:
 
 
 def method_marker(method: str) -> str:
+    from matap.methods import ALIASES
+
+    method = ALIASES.get(method, method)
     base = method.split("+")[0].removesuffix("-append").removesuffix("-nd")
     return METHOD_MARKERS.get(method, METHOD_MARKERS.get(base, "o"))
 

@@ -33,8 +33,9 @@ def test_shipped_checkpoint_loads_and_is_small(objective: str) -> None:
 
 @pytest.mark.parametrize("objective", ["csum", "cmax"])
 def test_nondelay_methods_use_the_nondelay_checkpoint_where_one_is_shipped(objective: str) -> None:
-    """``policy-nd`` takes ``<objective>-nd.pt`` (trained with ``--nondelay``) when it is shipped,
-    the plain checkpoint otherwise; ``policy`` always the plain one; the result names it."""
+    """``policy`` (and its old name ``policy-nd``) takes ``<objective>-nd.pt`` (trained with
+    ``--nondelay``) when it is shipped, the plain checkpoint otherwise; ``policy-paper`` always
+    the plain one; the result names it."""
     nd = default_checkpoint(objective, nondelay=True)
     plain = default_checkpoint(objective)
     if nd != plain:
@@ -43,15 +44,18 @@ def test_nondelay_methods_use_the_nondelay_checkpoint_where_one_is_shipped(objec
         assert nd.stat().st_size < 5 * 2**20
         assert "--nondelay" in ck["command"]
     inst = generate(4, seed=2)
+    assert registry.solve("policy", inst, objective).meta["checkpoint"] == str(nd)
     assert registry.solve("policy-nd", inst, objective).meta["checkpoint"] == str(nd)
-    assert registry.solve("policy", inst, objective).meta["checkpoint"] == str(plain)
+    assert registry.solve("policy-paper", inst, objective).meta["checkpoint"] == str(plain)
+    assert "non-delay" in registry.solve("policy", inst, objective).meta["decoding"]
+    assert "non-delay" not in registry.solve("policy-paper", inst, objective).meta["decoding"]
 
 
 @pytest.mark.parametrize("objective", ["csum", "cmax"])
 def test_shipped_policy_gives_feasible_plans(objective: str) -> None:
     insts = [generate(6, seed=31 + s) for s in range(2)]
     insts.append(generate(5, seed=3, agents={"DR": 2, "HW": 1, "WR": 1, "WS": 1}))
-    for method in ("policy", "policy-sample"):
+    for method in ("policy", "policy-sample", "policy-paper", "policy-paper-sample"):
         for inst in insts:
             res = registry.solve(method, inst, objective, samples=3)
             sch = evaluate(inst, res.plan)
@@ -255,14 +259,25 @@ def test_nondelay_decoding_takes_an_earliest_task_every_step(objective: str, gre
     assert [_seqs_of(p) for p in alone] == [_seqs_of(p) for p in env.plans()]
 
 
-def test_nondelay_methods_are_registered_and_batched() -> None:
-    """``policy-nd`` / ``policy-nd-sample`` run through the registry (one instance) and their
-    batch solve gives the same plans and values."""
-    from matap.learned.inference import solve_greedy_nd_batch, solve_sample_nd_batch
+def test_policy_methods_are_registered_and_batched() -> None:
+    """``policy`` / ``policy-sample``, their old names ``policy-nd`` / ``policy-nd-sample`` and
+    ``policy-paper`` / ``policy-paper-sample`` run through the registry (one instance), name
+    themselves in the result, and their batch solve gives the same plans and values; the old
+    names give exactly the plans of the new ones."""
+    from matap.learned.inference import (
+        solve_greedy_batch,
+        solve_greedy_paper_batch,
+        solve_sample_batch,
+        solve_sample_paper_batch,
+    )
 
     insts = [generate(4, seed=s) for s in (1, 2, 3)]
-    for method, batch in (("policy-nd", solve_greedy_nd_batch),
-                          ("policy-nd-sample", solve_sample_nd_batch)):
+    vals = {}
+    for method, batch in (("policy", solve_greedy_batch), ("policy-sample", solve_sample_batch),
+                          ("policy-nd", solve_greedy_batch),
+                          ("policy-nd-sample", solve_sample_batch),
+                          ("policy-paper", solve_greedy_paper_batch),
+                          ("policy-paper-sample", solve_sample_paper_batch)):
         one = [registry.solve(method, i, "csum", samples=2) if method.endswith("sample")
                else registry.solve(method, i, "csum") for i in insts]
         kw = {"samples": 2} if method.endswith("sample") else {}
@@ -270,6 +285,9 @@ def test_nondelay_methods_are_registered_and_batched() -> None:
         assert [r.method for r in one] == [method] * 3
         assert [r.value for r in one] == [r.value for r in many]
         assert all(evaluate(i, r.plan).feasible for i, r in zip(insts, one, strict=True))
+        vals[method] = [_seqs_of(r.plan) for r in one]
+    assert vals["policy-nd"] == vals["policy"]
+    assert vals["policy-nd-sample"] == vals["policy-sample"]
 
 
 @pytest.mark.parametrize("objective", ["csum", "cmax"])

@@ -145,7 +145,7 @@ def test_bad_input_is_one_line_error(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(table2, "TICKETS", (3,))
     base = ["--out", str(tmp_path / "x"), "--instance-cache", str(tmp_path / "c")]
     for extra in (["--scheduler", "tcp://x:1"], ["--limit-instances", "0"],
-                  ["--objective", "both"], ["--methods", "nope"]):
+                  ["--objective", "both"], ["--methods", "nope"], ["--redo", " , "]):
         assert _bench(*base, *extra) == 2
         err = capsys.readouterr().err.strip()
         assert err and len(err.splitlines()) == 1 and "Traceback" not in err
@@ -234,12 +234,15 @@ def test_policy_beside_the_rules_batched_hindsight_and_best_known(folder, tmp_pa
     out = tmp_path / "t2p"
     assert _bench("--instances", str(folder), "--out", str(out), "--objective", "cmax") == 0
     rows = _rows(out / "results.csv")
-    assert {r["method"] for r in rows} == {"lpt", "policy", "policy-nd"}
+    from matap.bench.presets import POLICIES
+
+    assert POLICIES == ["policy"]
+    assert {r["method"] for r in rows} == {"lpt", *POLICIES}
     assert not any(r["error"] for r in rows)
     best = {(r["instance"], r["objective"], r["variance"]): float(r["best_known"])
             for r in _rows(out / "best.csv")}
     for r in rows:
-        if r["method"] not in ("policy", "policy-nd") or r["threshold"] != "once":
+        if r["method"] not in POLICIES or r["threshold"] != "once":
             continue
         est = Instance.load(folder / f"{r['instance']}.json")
         true = realize(est, r["variance"], table2.truth_seed(r["instance"], 0))
@@ -263,5 +266,27 @@ def test_policy_beside_the_rules_batched_hindsight_and_best_known(folder, tmp_pa
         want = np.mean([100 * (a - b) / b for a, b in zip(real, ref, strict=True)])
         assert s["regret_best"] == pytest.approx(want) and s["regret_best"] >= -1e-9
     text = (out / "report.md").read_text()
-    assert "method `policy`" in text and "method `policy-nd`" in text
+    assert "method `policy`" in text and "method `policy-nd`" not in text
     assert "ours vs best known" in text
+
+
+def test_redo_drops_the_stored_rows_of_the_methods_named(folder, tmp_path):
+    """``--redo M``: every stored row of M goes before the run; M runs again where it is
+    asked for and vanishes from the table and the report where it is not (a renamed method),
+    while the other methods' rows stay as they were (an empty list: test_bad_input_...)."""
+    out = tmp_path / "t2r"
+    common = ("--instances", str(folder), "--out", str(out), "--objective", "cmax")
+    assert _bench(*common, "--methods", "lpt,spt") == 0
+    before = _rows(out / "results.csv")
+    assert {r["method"] for r in before} == {"lpt", "spt"}
+    assert _bench(*common, "--methods", "lpt", "--redo", "spt") == 0
+    after = _rows(out / "results.csv")
+    assert {r["method"] for r in after} == {"lpt"}
+    key = ("instance", "variance", "threshold", "realized")
+    assert sorted(tuple(r[k] for k in key) for r in after) == sorted(
+        tuple(r[k] for k in key) for r in before if r["method"] == "lpt")
+    assert "method `spt`" not in (out / "report.md").read_text()
+    assert _bench(*common, "--methods", "lpt,spt", "--redo", "spt") == 0
+    again = _rows(out / "results.csv")
+    assert sorted(tuple(r[k] for k in key) for r in again if r["method"] == "spt") == sorted(
+        tuple(r[k] for k in key) for r in before if r["method"] == "spt")

@@ -67,7 +67,8 @@ def _values(method: str, insts, objective: str, **kw) -> tuple[np.ndarray, float
     return v, time.perf_counter() - t0
 
 
-#: the decoding of every policy run of the study (``--decoding``; ``nondelay``: ``policy-nd``)
+#: the decoding of every policy run of the study (``--decoding``; ``nondelay``: the shipped
+#: ``policy``; ``plain``: ``policy-paper``)
 DECODING = {"nondelay": False}
 
 
@@ -123,7 +124,13 @@ def gaps_section(objectives: list[str], checkpoint_dir: str | None, cpsat_time: 
 
 
 def _ck(checkpoint_dir: str | None, obj: str):
-    return None if checkpoint_dir is None else str(Path(checkpoint_dir) / f"{obj}.pt")
+    """The checkpoint of ``obj`` in ``checkpoint_dir``: with non-delay decoding
+    ``<obj>-nd.pt`` where the folder has one (as ``matap train --recipe ... --ship`` writes it),
+    else ``<obj>.pt``."""
+    if checkpoint_dir is None:
+        return None
+    nd = Path(checkpoint_dir) / f"{obj}-nd.pt"
+    return str(nd if DECODING["nondelay"] and nd.is_file() else Path(checkpoint_dir) / f"{obj}.pt")
 
 
 def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None = None) -> dict:
@@ -198,14 +205,18 @@ def main(argv: list[str] | None = None) -> int:
                     help="torch threads (1 by default: on the shared 2-core CPU, 2 threads under "
                          "load oversubscribe and run many times slower)")
     ap.add_argument("--objectives", default="csum,cmax")
-    ap.add_argument("--checkpoint-dir", default=None, help="folder with csum.pt / cmax.pt")
+    ap.add_argument("--checkpoint-dir", default=None,
+                    help="folder with csum.pt / cmax.pt (with --decoding nondelay csum-nd.pt / "
+                         "cmax-nd.pt where present)")
     ap.add_argument("--compare", default=None,
-                    help="only compare DIR/<objective>.pt with the shipped checkpoints")
+                    help="only compare DIR/<objective>.pt (with --decoding nondelay "
+                         "<objective>-nd.pt where present) with the shipped checkpoints")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
     ap.add_argument("--out", default=str(REPORT))
     ap.add_argument("--decoding", choices=("plain", "nondelay"), default="plain",
-                    help="nondelay: every policy run uses non-delay decoding (the methods "
-                         "policy-nd / policy-nd-sample), e.g. with --out reports/policy-nd.md")
+                    help="plain (default): the paper's action space (policy-paper); nondelay: "
+                         "the shipped policy / policy-sample, e.g. with --out "
+                         "reports/policy-nd.md")
     ap.add_argument("--report-from", default=None, metavar="JSON",
                     help="only rewrite the report from the results of an earlier run")
     args = ap.parse_args(argv)
@@ -291,10 +302,15 @@ def write_report(res: dict, path: Path, objectives: list[str]) -> None:
          f"{res['threads']} torch thread(s), {res['machine']}, shared with other jobs (1-minute "
          f"load average {res['load_start']:.1f} at the start, {res['load_end']:.1f} at the end), "
          "so times are pessimistic."
-         + (" **Decoding: non-delay** (`policy-nd` / `policy-nd-sample`: the shipped weights, "
-            "each task chosen among the valid tasks that can start earliest); every `policy` "
-            "and `policy-sample` figure below is that decoding."
-            if res.get("decoding") == "nondelay" else "")))
+         + (" **Decoding: non-delay**, the methods `policy` / `policy-sample` (the shipped "
+            "`-nd` weights, each task chosen among the valid tasks that can start earliest; "
+            "named `policy-nd` / `policy-nd-sample` before session 9)."
+            if res.get("decoding") == "nondelay" else
+            " **Decoding: the paper's action space** (every valid task), the methods "
+            "`policy-paper` / `policy-paper-sample` (named `policy` / `policy-sample` before "
+            "session 9; the shipped `policy` is the non-delay decoding, "
+            "`reports/policy-nd.md`): every `policy` and `policy-sample` figure below is "
+            "that decoding.")))
     L += [f"## Training distribution: 40 tickets, 8/8/3/2 agents, {res['n']} instances", "",
           "| objective | method | change vs FCFS | total time (s) |", "| --- | --- | ---: | ---: |"]
     for obj in objectives:

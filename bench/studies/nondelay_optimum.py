@@ -5,8 +5,8 @@ tickets + i; ``--sizes`` adds larger sets with the same seed rule),
 per objective: CP-SAT with ``--cpsat-time`` seconds (proven optima where its status is
 ``optimal``), :func:`matap.heuristics.nd_search.best_nondelay` (the best plan a non-delay
 construction with the ``join`` agents can build; search nodes and time), the best ``-nd`` rule
-and the shipped ``policy-nd`` (when torch is installed). Gap = 100 (value - optimum) / optimum,
-mean over the proven instances.
+and the shipped ``policy`` (non-delay decoding; ``policy-nd`` before session 9; when torch is
+installed). Gap = 100 (value - optimum) / optimum, mean over the proven instances.
 
 Usage: ``python -m matap.bench.studies.nondelay_optimum [--cpsat-time 30] [--count 4]``.
 """
@@ -65,7 +65,7 @@ def write_report(res: dict, path: Path, command: str) -> None:
                              "nondelay_optimum`).")]
     L += ["| objective | instances | proven | best non-delay plan: mean gap % | max gap % | "
           "equal to the optimum | search complete | max nodes | max s | best -nd rule: mean "
-          "gap % | policy-nd: mean gap % |",
+          "gap % | policy: mean gap % |",
           "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for obj, rows in res["objectives"].items():
         pr = [r for r in rows if r["optimal"]]
@@ -83,7 +83,7 @@ def write_report(res: dict, path: Path, command: str) -> None:
                  f"{max(r['nodes'] for r in rows)} | {max(r['nd_s'] for r in rows):.2f} | "
                  f"{statistics.mean(g_rule):.2f} | {pol} |")
     L += ["", "Per instance:", "", "| objective | instance | tasks | optimum (CP-SAT) | best "
-          "non-delay | nodes | best -nd rule | policy-nd |",
+          "non-delay | nodes | best -nd rule | policy |",
           "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for obj, rows in res["objectives"].items():
         for r in rows:

@@ -21,8 +21,9 @@
 Seeds 5,200,000+ (never used in training). Torch threads: 1 (``$MATAP_TORCH_THREADS``). On
 the shared 2-core CPU the figures are pessimistic; the load average is reported.
 
-``--decoding nondelay`` measures ``policy-nd`` (its checkpoints, the non-delay mask, lazy
-backbone passes, the default ``reencode_tasks``) instead of ``policy``.
+``--decoding nondelay`` measures the shipped ``policy`` (its ``-nd`` checkpoints, the
+non-delay mask, lazy backbone passes, the default ``reencode_tasks``) instead of
+``policy-paper`` (the paper's action space, the default here).
 
 Usage: ``python bench/studies/policy_timing.py [--n 64] [--n-single 8] [--n-large 2]
 [--profile] [--ab REV] [--quality 8 --quality-k 2,4] [--decoding nondelay --quality-r 16,0
@@ -42,13 +43,14 @@ ROOT = Path(__file__).resolve().parents[2]
 REPORT = ROOT / "reports" / "policy-timing.md"
 SEED0 = 5_200_000
 AGENTS = {"DR": 8, "HW": 8, "WR": 3, "WS": 2}
-#: the decoding of every policy run (``--decoding``; ``nondelay``: ``policy-nd``, whose
-#: checkpoints pick agents by the join rule, so its backbone passes are lazy)
+#: the decoding of every policy run (``--decoding``; ``nondelay``: the shipped ``policy``, whose
+#: checkpoints pick agents by the join rule, so its backbone passes are lazy; ``plain``:
+#: ``policy-paper``)
 DECODING = {"nondelay": False}
 
 
 def _method() -> str:
-    return "policy-nd" if DECODING["nondelay"] else "policy"
+    return "policy" if DECODING["nondelay"] else "policy-paper"
 
 
 def _instances(n: int, tickets: int, offset: int = 0) -> dict:
@@ -245,7 +247,8 @@ def main(argv: list[str] | None = None) -> int:
                          "tree (CPU time, identical plans)")
     ap.add_argument("--ab-reps", type=int, default=3)
     ap.add_argument("--decoding", choices=("plain", "nondelay"), default="plain",
-                    help="plain: `policy` (default); nondelay: `policy-nd` and its checkpoints")
+                    help="plain: `policy-paper` (default); nondelay: the shipped `policy` and "
+                         "its checkpoints")
     ap.add_argument("--out", default=str(REPORT))
     ap.add_argument("--report-from", metavar="JSON", default=None,
                     help="rewrite the report from a stored run (its .json) without measuring")
@@ -263,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     res: dict = {"command": command_line(None if argv is None else
                                          ["python", "bench/studies/policy_timing.py", *argv]),
                  "load_start": load_average(), "bench": {}, "scaling": [],
-                 "method": _method()}
+                 "method": _method(), "names": 2}
     for obj in ("csum", "cmax"):
         # model load outside the timed part
         solve_many([generate(3, seed=1)], obj, nondelay=DECODING["nondelay"])
@@ -299,6 +302,8 @@ def write_report(res: dict, path: Path) -> None:
         return "n/a" if not x else f"{x[0]:.1f}"
 
     method = res.get("method", "policy")
+    if "names" not in res:  # a run from before session 9, when policy-paper was policy
+        method = {"policy": "policy-paper", "policy-nd": "policy"}.get(method, method)
     L = [*report_header(f"Learned policy (`{method}`): time through `matap bench` and scaling",
                         res["command"],
                         machine=res["machine"],

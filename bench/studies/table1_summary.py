@@ -29,8 +29,10 @@ from matap.bench.presets import PAPER_TABLE1
 
 RULE = {"cmax": "lpt", "csum": "spt"}
 NEAR = 1.5  # points: "lands on the paper's figure"
-#: the learned methods compared (greedy decoding): the shipped policy and the non-delay one
-POLICIES = ("policy", "policy-nd")
+#: the learned methods compared, greedy decoding: the shipped policy (non-delay, the ``-nd``
+#: checkpoints; named ``policy-nd`` before session 9) and the paper's action space
+#: (``policy-paper``, named ``policy`` before)
+POLICIES = ("policy", "policy-paper")
 #: the non-learned constructive methods of target 1 (issue 12): every reading and greedy
 CONSTRUCTIVE = tuple(f"{r}{x}" for r in ("fcfs", "spt", "lpt") for x in ("", "-append", "-nd")) \
     + ("greedy",)
@@ -158,8 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     lines += [f"From `{args.results}`. Mean change against `fcfs` (the paper's reading: idle-gap "
               "insertion) per instance, then averaged; (n=K) where a cell has fewer instances "
               "than its set. Paper: Table 1 (its policy column is the best of its sampled "
-              "solutions; ours are the shipped checkpoints, greedy decoding: `policy` and the "
-              "non-delay `policy-nd`).", ""]
+              "solutions; ours are greedy: `policy`, the shipped policy, non-delay decoding, "
+              "and `policy-paper`, the paper's action space).", ""]
     keys = [k for k in PAPER_TABLE1 if k in ch]
     verdict: dict[str, list] = defaultdict(list)
     for obj in ("cmax", "csum"):
@@ -167,9 +169,10 @@ def main(argv: list[str] | None = None) -> int:
         pi = (0, 1) if obj == "cmax" else (2, 3)
         lines += [f"## {obj}", "",
                   f"| tickets | agents | instances | paper {rule.upper()} | ours {rule} (insert) "
-                  f"| {rule}-append | {rule}-nd | greedy | ls | paper policy | ours policy "
-                  "| ours policy-nd |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                  f"| {rule}-append | {rule}-nd | greedy | ls | paper policy | "
+                  + " | ".join(f"ours {p}" for p in POLICIES) + " |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | "
+                  + " | ".join("---" for _ in POLICIES) + " |"]
         for k in keys:
             c = ch[k][obj]
             pap = PAPER_TABLE1[k]
@@ -178,8 +181,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"| {k[0]} | {'/'.join(map(str, k[1]))} | {n} | {pap[pi[0]]:+.2f}% "
                 f"| {_cell(c.get(rule), n)} | {_cell(c.get(rule + '-append'), n)} "
                 f"| {_cell(c.get(rule + '-nd'), n)} | {_cell(c.get('greedy'), n)} "
-                f"| {_cell(c.get('ls'), n)} | {pap[pi[1]]:+.2f}% | {_cell(c.get('policy'), n)} "
-                f"| {_cell(c.get('policy-nd'), n)} |")
+                f"| {_cell(c.get('ls'), n)} | {pap[pi[1]]:+.2f}% | "
+                + " | ".join(_cell(c.get(p), n) for p in POLICIES) + " |")
             mean = {m: float(np.mean(v)) for m, v in c.items() if v}
             if rule in mean:
                 verdict[f"rule_near_{obj}"].append(abs(mean[rule] - pap[pi[0]]) <= NEAR)

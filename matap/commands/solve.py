@@ -10,7 +10,7 @@ ORDER = 30
 def add_arguments(p) -> None:
     p.add_argument("instance", help="matap-instance/1 file")
     p.add_argument("--method", required=True, help="fcfs, spt, lpt, greedy, ls, lns, enum, bnb, "
-                   "cpsat, mip, mip-highs, policy, policy-sample, policy-nd, ... (every name: "
+                   "cpsat, mip, mip-highs, policy, policy-sample, policy-paper, ... (every name: "
                    "matap.methods.METHODS; README)")
     p.add_argument("--objective", required=True, help="cmax or csum")
     p.add_argument("--time-limit", type=float, default=None, help="seconds (exact and anytime methods)")
@@ -102,7 +102,7 @@ def _hint(value: str, inst):
     from matap.jsonio import read_json
     from matap.plan import Plan, evaluate
 
-    if value in registry.METHODS:
+    if value in registry.METHODS or value in registry.ALIASES:
         return value
     if not os.path.isfile(value):
         raise MatapInputError(f"--hint: unknown method or missing plan file {value!r} "

@@ -27,7 +27,8 @@ def add_arguments(p) -> None:
                         "--init from a layout-1 checkpoint widens it with zero weights)")
     p.add_argument("--nondelay", action="store_true",
                    help="non-delay decoding in training, validation and self-improvement (for "
-                        "policy-nd; pair with --teacher best-nd, whose plans it can replay)")
+                        "the shipped policy's decoding; pair with --teacher best-nd, whose plans "
+                        "it can replay)")
     p.add_argument("--agent-choice", default=None, dest="agent_choice",
                    help="who picks the agents of a chosen task: model (the agent head, default) "
                         "or join (the -nd rules' choice; no agent loss)")
@@ -69,12 +70,61 @@ def add_arguments(p) -> None:
     p.add_argument("--init", default="",
                    help="start from the weights of this checkpoint (fine-tuning; same --model)")
     p.add_argument("--ship", default=None,
-                   help="at the end, write the best checkpoint's slim form here (no optimiser)")
+                   help="at the end, write the best checkpoint's slim form here (no optimiser); "
+                        "with --recipe a folder, which gets every shipped file of the recipe")
+    p.add_argument("--recipe", default=None,
+                   help="shipped: retrain the shipped checkpoints of --objective, every stage "
+                        "of their lineage one after the other in OUT/<stage> (resumable; "
+                        "learned/recipe.py); takes no other training flag")
+
+
+#: the flags a --recipe run takes (every other flag is fixed by the recipe's stages)
+RECIPE_FLAGS = ("objective", "out", "ship", "recipe", "device", "no_progress")
+
+
+def _run_recipe(args) -> int:
+    import sys
+    from pathlib import Path
+
+    from matap.cli import build_parser
+    from matap.errors import MatapInputError
+    from matap.learned import recipe
+    from matap.mdp import check_objective
+
+    check_objective(args.objective)
+    if args.recipe not in recipe.RECIPES:
+        raise MatapInputError(f"--recipe: must be one of {', '.join(recipe.RECIPES)}, "
+                              f"got {args.recipe!r}")
+    parser = build_parser()
+    defaults = vars(parser.parse_args(["train", "--objective", args.objective, "--out", "x"]))
+    for key, value in vars(args).items():
+        if key in RECIPE_FLAGS or key.startswith("_") or key not in defaults:
+            continue
+        if value != defaults[key]:
+            raise MatapInputError(f"--{key.replace('_', '-')}: not taken with --recipe (the "
+                                  f"recipe fixes every training flag; learned/recipe.py)")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise MatapInputError(f"--out: {args.out} is a file (train writes a run folder)")
+    extra = (["--device", args.device] if args.device else []) \
+        + (["--no-progress"] if args.no_progress else [])
+
+    def run_stage(argv: list[str]):
+        stage = parser.parse_args(argv)
+        stage.stage_command = ["matap", *argv]
+        return run(stage)
+
+    best = recipe.run(args.objective, out, run_stage=run_stage, extra=extra, ship=args.ship)
+    for b in best:
+        print(b, file=sys.stdout)
+    return 0
 
 
 def run(args) -> int:
     import sys
 
+    if getattr(args, "recipe", None) is not None:
+        return _run_recipe(args)
     from matap.commands._common import nonneg_int, positive_float, seed_arg, tickets_arg
     from matap.commands._dcflags import parse_agents
     from matap.errors import MatapInputError
@@ -160,8 +210,9 @@ def run(args) -> int:
         val_every=args.val_every, seed=args.seed, threads=args.threads, device=device,
         init=args.init, nondelay=args.nondelay, follow=args.follow,
     )
-    command = ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py")) \
-        else list(sys.argv)
+    command = getattr(args, "stage_command", None) or (
+        ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py"))
+        else list(sys.argv))
     path = train(cfg, args.out, resume=args.resume, progress=not args.no_progress,
                  log=lambda m: print(m, file=sys.stderr), command=command)
     if args.ship:

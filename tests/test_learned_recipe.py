@@ -1,0 +1,101 @@
+"""``matap train --recipe shipped``: the shipped checkpoints' lineage as one command
+(``learned/recipe.py``). The real stages are checked as commands; a scaled-down plan of the
+same shape runs end to end (chained inits, reused teacher data, resume, shipping)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from matap.cli import build_parser, main
+from matap.learned import recipe
+
+torch = pytest.importorskip("torch")
+
+
+def _flag(argv: list[str], name: str) -> str | None:
+    return argv[argv.index(name) + 1] if name in argv else None
+
+
+@pytest.mark.parametrize("objective", ["csum", "cmax"])
+def test_the_shipped_stages_are_train_commands_chained(objective: str, tmp_path) -> None:
+    plan = recipe.stages(objective)
+    assert [s.name for s in plan] == ["layout1", "layout2", "opt", "settle"]
+    assert [s.ships for s in plan] == ["{objective}.pt", None, None, "{objective}-nd.pt"]
+    parser = build_parser()
+    argvs = [recipe.stage_argv(objective, tmp_path, i, plan, []) for i in range(len(plan))]
+    for i, argv in enumerate(argvs):
+        ns = parser.parse_args(argv)  # every flag is one `matap train` knows
+        assert ns.objective == objective and ns.out == str(recipe.stage_dir(tmp_path, i, plan[i]))
+        assert not ns.resume
+    assert _flag(argvs[0], "--init") is None and _flag(argvs[0], "--profile") == "spec"
+    assert _flag(argvs[1], "--init") == str(tmp_path / "1-layout1" / "best.pt")
+    assert _flag(argvs[2], "--init") == str(tmp_path / "2-layout2" / "best.pt")
+    assert _flag(argvs[3], "--init") == str(tmp_path / "3-opt" / "last.pt")
+    for argv in argvs[1:]:  # the shipped policy's decoding and layout from stage 2 on
+        assert {"--nondelay", "--follow"} <= set(argv)
+        assert _flag(argv, "--features") == "2" and _flag(argv, "--agent-choice") == "join"
+    assert [_flag(a, "--teacher") for a in argvs] == ["ls", "best-nd", "sample-nd", "sample-nd"]
+    assert [_flag(a, "--lr") for a in argvs[1:]] == ["1e-4", "3e-4", "1e-4"]
+    assert plan[3].teacher_from == 2
+    assert (_flag(argvs[1], "--tickets") is not None) == (objective == "csum")
+    (tmp_path / "3-opt").mkdir()
+    (tmp_path / "3-opt" / "last.pt").write_bytes(b"")
+    assert "--resume" in recipe.stage_argv(objective, tmp_path, 2, plan, [])
+
+
+_TINY = ("--model", "tiny", "--instances", "4", "--epochs", "1", "--batch", "2", "--val", "2",
+         "--val-every", "1", "--tickets", "3", "--agents", "DR=2,HW=2,WR=1,WS=1",
+         "--threads", "1")
+_ND = ("--features", "2", "--agent-choice", "join", "--nondelay", "--follow")
+
+
+def _tiny_plan(objective: str) -> list[recipe.Stage]:
+    sample = (*_TINY, *_ND, "--teacher", "sample-nd", "--samples", "2")
+    return [recipe.Stage("layout1", (*_TINY, "--teacher", "rule"), ships="{objective}.pt"),
+            recipe.Stage("layout2", (*_TINY, *_ND, "--teacher", "best-nd"), init=(0, "best")),
+            recipe.Stage("opt", (*sample, "--lr", "3e-4"), init=(1, "best")),
+            recipe.Stage("settle", (*sample, "--lr", "1e-4"), init=(2, "last"), teacher_from=2,
+                         ships="{objective}-nd.pt")]
+
+
+def test_a_recipe_runs_every_stage_resumes_and_ships(tmp_path, monkeypatch, capsys) -> None:
+    from matap.learned.train import load_model
+
+    monkeypatch.setattr(recipe, "stages", _tiny_plan)
+    out, ship = tmp_path / "run", tmp_path / "ship"
+    argv = ["train", "--recipe", "shipped", "--objective", "csum", "--out", str(out),
+            "--ship", str(ship), "--no-progress"]
+    assert main(argv) == 0
+    plan = _tiny_plan("csum")
+    dirs = [recipe.stage_dir(out, i, s) for i, s in enumerate(plan)]
+    for d in dirs:
+        marker = json.loads((d / "stage.json").read_text())
+        ck = torch.load(d / "best.pt", weights_only=False)
+        assert ck["command"] == marker["command"]  # each checkpoint records its own stage
+        assert marker["command"][1:6] == ["train", "--objective", "csum", "--out", str(d)]
+    assert (dirs[3] / "teacher.jsonl").read_text() == (dirs[2] / "teacher.jsonl").read_text()
+    paper, _ = load_model(ship / "csum.pt")
+    nd, ck = load_model(ship / "csum-nd.pt")
+    assert paper.cfg.features == 1 and nd.cfg.features == 2 and nd.cfg.agents == "join"
+    assert ck["train_config"]["init"] == str(dirs[2] / "last.pt")
+    assert "optimizer" not in ck
+    capsys.readouterr()
+    stamps = [(d / "best.pt").stat().st_mtime_ns for d in dirs]
+    assert main(argv) == 0  # a rerun: every stage is done, nothing trains again
+    err = capsys.readouterr().err
+    assert err.count("done, skipped") == 4
+    assert [(d / "best.pt").stat().st_mtime_ns for d in dirs] == stamps
+
+
+@pytest.mark.parametrize("extra, named", [(["--lr", "0.1"], "--lr"),
+                                          (["--teacher", "rule"], "--teacher"),
+                                          (["--recipe", "nope"], "--recipe")])
+def test_a_recipe_refuses_other_training_flags(extra, named, tmp_path, capsys) -> None:
+    argv = ["train", "--recipe", "shipped", "--objective", "cmax", "--out",
+            str(tmp_path / "r"), *extra]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and named in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()
