@@ -186,7 +186,7 @@ class Runner:
     workers: int = 1
     scheduler: Any = None
     progress: bool = True
-    redo: frozenset[str] = frozenset()  # methods whose rows are dropped and computed again
+    redo: frozenset[str] = frozenset()  # methods whose rows (and plans) are dropped, run again
     done: dict[tuple[str, str, str], dict[str, str]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -204,6 +204,18 @@ class Runner:
                                   f"{e.strerror or e}") from None
         self.csv_path = self.store.path
         self.done = self.store.rows
+        self._drop_redo_plans()
+
+    def _drop_redo_plans(self) -> None:
+        """Remove the plan files of the ``redo`` methods whose rows were dropped (a method that
+        does not run again, e.g. a renamed one, leaves no orphan plans behind)."""
+        kept = {(r["instance"], r["method"], r["objective"]) for r in self.done.values()}
+        for m in self.redo:
+            for obj in ("cmax", "csum"):
+                for path in (self.out / "plans").glob(f"*.{m}.{obj}.json"):
+                    inst = path.name[: -len(f".{m}.{obj}.json")]
+                    if (inst, m, obj) not in kept:
+                        path.unlink(missing_ok=True)
 
     def plan_path(self, row: dict[str, Any]) -> Path:
         return self.out / "plans" / f"{row['instance']}.{row['method']}.{row['objective']}.json"

@@ -170,3 +170,10 @@ def test_redo_recomputes_only_the_named_methods(instances, tmp_path, monkeypatch
     rows = Runner(tmp_path, progress=False, redo=frozenset({"lpt"})).run(jobs, insts)
     assert sorted(calls) == sorted(j.key for j in jobs if j.method == "lpt")
     assert len(rows) == len(_rows(tmp_path / "results.csv")) == len(jobs)
+    # a method named in redo but not run again leaves neither rows nor plans behind
+    plans = lambda m: sorted((tmp_path / "plans").glob(f"*.{m}.csum.json"))  # noqa: E731
+    assert len(plans("fcfs")) == len(insts) and len(plans("lpt")) == len(insts)
+    with Runner(tmp_path, progress=False, redo=frozenset({"fcfs"})) as r:
+        left = r.run([j for j in jobs if j.method == "lpt"], insts)
+    assert {row["method"] for row in _rows(tmp_path / "results.csv")} == {"lpt"}
+    assert plans("fcfs") == [] and len(plans("lpt")) == len(insts) == len(left)
