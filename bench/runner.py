@@ -207,15 +207,12 @@ class Runner:
         self._drop_redo_plans()
 
     def _drop_redo_plans(self) -> None:
-        """Remove the plan files of the ``redo`` methods whose rows were dropped (a method that
-        does not run again, e.g. a renamed one, leaves no orphan plans behind)."""
-        kept = {(r["instance"], r["method"], r["objective"]) for r in self.done.values()}
+        """Remove the plan files of the ``redo`` methods, whose rows the store dropped (a method
+        that does not run again, e.g. a renamed one, leaves no orphan plans behind)."""
         for m in self.redo:
             for obj in ("cmax", "csum"):
                 for path in (self.out / "plans").glob(f"*.{m}.{obj}.json"):
-                    inst = path.name[: -len(f".{m}.{obj}.json")]
-                    if (inst, m, obj) not in kept:
-                        path.unlink(missing_ok=True)
+                    path.unlink(missing_ok=True)
 
     def plan_path(self, row: dict[str, Any]) -> Path:
         return self.out / "plans" / f"{row['instance']}.{row['method']}.{row['objective']}.json"

@@ -63,14 +63,21 @@ def _format_of(p: Path) -> str | None:
     return fmt if isinstance(fmt, str) else None
 
 
-def _methods(text: str | None) -> list[str] | None:
+def name_list(text: str, flag: str) -> list[str]:
+    """The names of a comma-separated flag value (``--methods``, ``--redo``); one line naming
+    ``flag`` when there is none."""
+    ms = [m.strip() for m in text.split(",") if m.strip()]
+    if not ms:
+        raise MatapInputError(f"{flag}: empty list")
+    return ms
+
+
+def _methods(text: str | None, flag: str = "--methods") -> list[str] | None:
     if text is None:
         return None
     from matap import methods as registry
 
-    ms = [m.strip() for m in text.split(",") if m.strip()]
-    if not ms:
-        raise MatapInputError("--methods: empty list")
+    ms = name_list(text, flag)
     for m in ms:
         registry.get(m)  # unknown or unavailable: one-line error now, not after hours
     return ms
@@ -258,7 +265,8 @@ def run(args) -> int:
     import os
 
     workers = args.workers or (1 if args.instances else min(2, os.cpu_count() or 1))
-    redo = frozenset(_methods(args.redo) or []) if getattr(args, "redo", None) else frozenset()
+    redo = frozenset(_methods(args.redo, "--redo") or []) if getattr(args, "redo", None) \
+        else frozenset()
     # every instance read before the output folder is touched: a bad file leaves nothing behind
     loaded = [{k: _load_instance(p) for k, p in spec[1].items()} for spec in blocks_spec]
     with Runner(out, workers=workers, scheduler=args.scheduler,

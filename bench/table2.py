@@ -275,14 +275,9 @@ def _execute(groups: list[Group], workers: int) -> Iterator[list[dict[str, Any]]
 def _methods(args) -> dict[str, list[str]]:
     objectives = OBJECTIVES if args.objective is None else (args.objective,)
     if args.methods:
-        from matap import methods as registry
+        from .suite import _methods as method_list
 
-        ms = [m.strip() for m in args.methods.split(",") if m.strip()]
-        if not ms:
-            raise MatapInputError("--methods: empty list")
-        for m in ms:
-            registry.get(m)
-        return {o: ms for o in objectives}
+        return {o: method_list(args.methods) for o in objectives}
     from .presets import POLICIES
 
     return {o: [DEFAULT_METHODS[o], *(POLICIES if _policy_available() else [])]
@@ -349,13 +344,10 @@ def _redo(args: Any) -> list[str]:
     """``--redo M1,M2``: the methods whose stored rows (every instance, objective, variance and
     threshold) are dropped before the run, so the run computes them again where it runs them
     and the report no longer shows them where it does not (e.g. a renamed method)."""
+    from .suite import name_list
+
     text = getattr(args, "redo", None)
-    if text is None:
-        return []
-    ms = [m.strip() for m in text.split(",") if m.strip()]
-    if not ms:
-        raise MatapInputError("--redo: empty list")
-    return ms
+    return [] if text is None else name_list(text, "--redo")
 
 
 def _run_rows(args: Any, out: Path, sets: dict[str, dict[str, Path]],
