@@ -335,15 +335,19 @@ def run(args: Any) -> int:
 
     from .store import ResultStore
 
-    with ResultStore(out, COLUMNS, KEY, valid=_complete,
-                     drop=lambda r: r["method"] in redo) as results:
+    def dropped(r: dict) -> bool:
+        return r["method"] in redo and (args.objective is None
+                                        or r["objective"] == args.objective)
+
+    with ResultStore(out, COLUMNS, KEY, valid=_complete, drop=dropped) as results:
         return _run_rows(args, out, sets, methods, command, results)
 
 
 def _redo(args: Any) -> list[str]:
-    """``--redo M1,M2``: the methods whose stored rows (every instance, objective, variance and
-    threshold) are dropped before the run, so the run computes them again where it runs them
-    and the report no longer shows them where it does not (e.g. a renamed method)."""
+    """``--redo M1,M2``: the methods whose stored rows (every instance, variance and threshold;
+    every objective, or only that of ``--objective``) are dropped before the run, so the run
+    computes them again where it runs them and the report no longer shows them where it does
+    not (e.g. a renamed method)."""
     from .suite import name_list
 
     text = getattr(args, "redo", None)
@@ -531,6 +535,26 @@ def _cell(s: dict[str, float] | None) -> str:
     return f"{s['regret']:.2f}% ({s['replans']:.0f})"
 
 
+def command_log(out: Path, command: str) -> list[str]:
+    """The commands whose rows ``out/results.csv`` holds, in order, with ``command`` last:
+    ``out/commands.txt``, which this appends ``command`` to (once). A folder written before
+    the log existed starts it with the command in its ``report.md``."""
+    log = out / "commands.txt"
+    if log.exists():
+        cmds = [c for c in log.read_text().splitlines() if c.strip()]
+    else:
+        cmds = []
+        old = out / "report.md"
+        if old.exists():
+            text = old.read_text().split("```")
+            if len(text) > 2 and text[1].strip() and "\n" not in text[1].strip():
+                cmds = [text[1].strip()]
+    if command not in cmds:
+        cmds.append(command)
+    log.write_text("\n".join(cmds) + "\n")
+    return cmds
+
+
 def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[str, Any]],
                  rules: list[dict[str, Any]], *, command: str, wall_s: float = 0.0,
                  workers: int = 1, limit: int | None = None) -> Path:
@@ -541,7 +565,11 @@ def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[st
     n_inst = {label: len(files) for label, files in sets.items()}
     from .header import report_header
 
+    cmds = command_log(out, command)
     lines = report_header("matap bench: table2", command)
+    if len(cmds) > 1:  # rows from several runs (e.g. --objective O --redo M): every command
+        lines[2:7] = ["Produced by (in this order; `results.csv` keeps the latest run of each "
+                      "row):", "", *[f"- `{c}`" for c in cmds]]
     counts = ", ".join(f"{k}: {v}" for k, v in n_inst.items())
     lines += [
         "The paper's Table 2 (section 5.4): mean regret of executing a plan under uncertainty, "

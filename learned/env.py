@@ -37,6 +37,9 @@ from matap.instance import Instance
 from matap.mdp import State, _chains
 from matap.plan import Plan
 
+#: the cap of layout 3's ticket-work feature (in units of the scale)
+CLIP_LOAD = 50.0
+
 
 class BatchedEnv:
     """B construction states over ``instances`` (each repeated ``repeat`` times, row-major:
@@ -163,6 +166,7 @@ class BatchedEnv:
                     self.mirrors[b] = State(instances[k], safe=True)  # may raise Infeasible
         self.safe = safe
         self._rank_cache: tuple[torch.Tensor, torch.Tensor] | None = None  # rank_features
+        self._ticket_cache: tuple[torch.Tensor, int] | None = None  # load_features
         self._mirrored = any(m is not None for m in self.mirrors)
 
     # ------------------------------------------------------------------ static ranks
@@ -196,6 +200,44 @@ class BatchedEnv:
             self._rank_cache = (torch.as_tensor(tf, device=self.device)[io],
                                 torch.as_tensor(af, device=self.device)[io])
         return self._rank_cache
+
+    def load_features(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The dynamic extras of feature layout 3 in the current state: (B, T, 2) float32 task
+        features [the remaining work of its ticket (summed durations of its ticket's tasks not
+        yet placed) / scale, log(1 + the largest remaining load over its required skills)] and
+        (B, A, 1) float32 agent features [log(1 + the remaining load of its skill)], where the
+        remaining load of skill s is the summed duration of the tasks not yet placed that need
+        s, divided by the number of agents of s and by the scale; 0 on padding. These are the
+        quantities a makespan-minded rule ranks by (most work remaining, bottleneck skill),
+        which layouts 1 and 2 do not show."""
+        if self._ticket_cache is None:
+            from matap.heuristics._tickets import tickets
+
+            n = len(self.instances)
+            tof = np.zeros((n, self.T), np.int64)
+            nk = 1
+            for k, inst in enumerate(self.instances):
+                if inst.n_tasks:
+                    t_of = tickets(inst).ticket_of
+                    tof[k, : inst.n_tasks] = t_of
+                    nk = max(nk, int(t_of.max()) + 1)
+            self._ticket_cache = (torch.as_tensor(tof, device=self.device)[self.inst_of], nk)
+        tof, nk = self._ticket_cache
+        sc = self.scale[:, None]
+        left = torch.where(self.remaining, self.dur, 0.0)  # (B, T)
+        per_ticket = torch.zeros(self.B, nk, dtype=left.dtype, device=self.device)
+        per_ticket.scatter_add_(1, tof, left)
+        tick = (per_ticket.gather(1, tof) / sc).clamp(max=CLIP_LOAD)
+        n_ag = self.skill_onehot.sum(dim=1).clamp(min=1).to(left.dtype)  # (B, S)
+        load = (left[:, :, None] * self.req).sum(dim=1) / n_ag / sc  # (B, S)
+        load = torch.log1p(load)
+        req_load = torch.where(self.req, load[:, None, :], 0.0).max(dim=2).values
+        real_t = self.task_real
+        tf = torch.stack([torch.where(real_t, tick, 0.0), torch.where(real_t, req_load, 0.0)],
+                         dim=2)
+        ag_load = load.gather(1, self.skill.clamp(min=0))
+        af = torch.where(self.agent_real, ag_load, 0.0)[..., None]
+        return tf.float(), af.float()
 
     # ------------------------------------------------------------------ queries
     @property

@@ -29,6 +29,14 @@ Measured on 6 instances of 40 tickets (``bench/studies/policy_diagnostics.py``):
 duration explains 14-18 % of the choices of ``lpt-nd`` / ``spt-nd``, the priority position
 100 %.
 
+Layout version 3 appends dynamic features that a makespan-minded rule ranks by
+(:meth:`BatchedEnv.load_features`):
+
+* task u (+2): the remaining work of its ticket (durations of its tasks not yet placed) / scale;
+  log(1 + the largest remaining load over its required skills), the load of skill s being the
+  summed duration of the unplaced tasks needing s / (number of agents of s) / scale;
+* agent a (+1): log(1 + the remaining load of its skill).
+
 Masks (``task_mask``: remaining real tasks, ``agent_mask``: real agents) come from the env and
 are never computed by the network.
 """
@@ -45,9 +53,11 @@ CLIP = 50.0
 
 
 FEATURE_VERSION = 1  # the default layout; bump when the meaning or order of a feature changes
-FEATURE_VERSIONS = (1, 2)  # the layouts this module builds (module docstring)
+FEATURE_VERSIONS = (1, 2, 3)  # the layouts this module builds (module docstring)
 #: the extra widths of layout 2 (appended after the version-1 features)
 EXTRA_V2 = {"task": 4, "agent": 1, "at": 2}
+#: the extra widths of layout 3 (appended after the version-2 features)
+EXTRA_V3 = {"task": 2, "agent": 1, "at": 0}
 
 
 def n_features(S: int, version: int = FEATURE_VERSION) -> dict[str, int]:
@@ -57,6 +67,9 @@ def n_features(S: int, version: int = FEATURE_VERSION) -> dict[str, int]:
         w["task"] += EXTRA_V2["task"]
         w["agent"] += EXTRA_V2["agent"]
         w["at"] += EXTRA_V2["at"]
+    if version >= 3:
+        for k, v in EXTRA_V3.items():
+            w[k] += v
     return w
 
 
@@ -186,6 +199,10 @@ def observe(env: BatchedEnv, valid: torch.Tensor | None = None, *, at: bool = Tr
         ts, ags = env.rank_features()
         task_x = torch.cat([task_x, ts], dim=2)
         agent_x = torch.cat([agent_x, ags], dim=2)
+    if version >= 3:
+        tl, al = env.load_features()
+        task_x = torch.cat([task_x, tl], dim=2)
+        agent_x = torch.cat([agent_x, al], dim=2)
     if not at:
         return Obs(task_x, agent_x, None, env.remaining.clone(), real_a, valid, env, est,
                    version)

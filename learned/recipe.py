@@ -1,7 +1,8 @@
 """The shipped checkpoints' training lineage as one command: ``matap train --recipe shipped``.
 
 The shipped weights were not trained in one run (``learned/checkpoints/MODEL_CARD.md``): per
-objective, four ``matap train`` runs, each starting from the one before.
+objective, four (C_max) or five (C_sum) ``matap train`` runs, each starting from the one
+before.
 
 1. ``layout1``: the paper's action space from scratch (issue 7; profile ``spec``, teacher
    ``ls``): ``<objective>.pt``, the weights of ``policy-paper``.
@@ -10,13 +11,16 @@ objective, four ``matap train`` runs, each starting from the one before.
 3. ``opt``: teacher ``sample-nd`` (the best of the best non-delay plans and 8 samples of the
    stage-2 policy), 80 % of the curriculum on 3-6 tickets (session 6, first run).
 4. ``settle``: the same teacher data (copied from stage 3, so it is not sampled again from its
-   own start) at a lower learning rate, from stage 3's last weights (session 6, second run):
-   ``<objective>-nd.pt``, the weights of ``policy``.
+   own start) at a lower learning rate, from stage 3's last weights (session 6, second run).
+   For C_max this gives ``cmax-nd.pt``, the weights of ``policy``.
+5. ``layout3`` (C_sum only): widened to feature layout 3 (remaining work of the ticket and per
+   skill), teacher ``sample-nd`` with 16 samples of the stage-4 policy, 60 % of the
+   curriculum on 40 tickets (session 10): ``csum-nd.pt``, the weights of ``policy``.
 
 Each stage runs in its own folder ``OUT/<n>-<name>`` and is the ``matap train`` command that
 :func:`stage_argv` builds (printed before it runs, recorded in its checkpoints). A finished
 stage leaves ``stage.json`` and is skipped by a rerun; an interrupted one resumes from its
-``last.pt``. Stages 2-4 stop on a time budget (``--imitation-time``), as the shipped runs did,
+``last.pt``. Stages 2-5 stop on a time budget (``--imitation-time``), as the shipped runs did,
 so where they stop depends on the CPU: the recipe reproduces the runs, not their bits.
 
 This module does not import torch.
@@ -52,8 +56,8 @@ class Stage:
 
 
 def stages(objective: str) -> list[Stage]:
-    """The four stages of the shipped recipe for ``objective`` (the flags of the model card's
-    commands)."""
+    """The stages of the shipped recipe for ``objective`` (the flags of the model card's
+    commands): four for C_max, five for C_sum."""
     s1 = Stage("layout1", ("--profile", "spec", "--teacher", "ls", "--teacher-time", "0.2",
                            "--instances", "300", "--epochs", "23.466", "--batch", "16",
                            "--val", "16", "--val-every", "40", "--threads", "1"),
@@ -70,9 +74,18 @@ def stages(objective: str) -> list[Stage]:
            "--epochs", "40"]
     s3 = Stage("opt", (*opt, "--imitation-time", "600", "--lr", "3e-4", *_TAIL),
                init=(1, "best"))
+    nd = "{objective}-nd.pt"
     s4 = Stage("settle", (*opt, "--imitation-time", "300", "--lr", "1e-4", *_TAIL),
-               init=(2, "last"), teacher_from=2, ships="{objective}-nd.pt")
-    return [s1, s2, s3, s4]
+               init=(2, "last"), teacher_from=2, ships=None if objective == "csum" else nd)
+    if objective != "csum":
+        return [s1, s2, s3, s4]
+    v3 = ["--features", "3", *_ND[2:]]
+    s5 = Stage("layout3", (*v3, "--teacher", "sample-nd", "--samples", "16", "--temperature",
+                           "0.3", "--tickets", "40,40,40,4,6", "--agents", CURRICULUM_AGENTS,
+                           "--instances", "512", "--epochs", "40", "--imitation-time", "900",
+                           "--lr", "3e-4", *_TAIL),
+               init=(3, "best"), ships=nd)
+    return [s1, s2, s3, s4, s5]
 
 
 def stage_dir(out: Path, i: int, stage: Stage) -> Path:

@@ -36,7 +36,9 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
               reencode: int | None = None, device: str | torch.device = "cpu",
               temperature: float = 1.0, nondelay: bool = False,
               agent_rule: str | None = None, lazy: bool = True,
-              reencode_tasks: int | None = None) -> BatchedEnv:
+              reencode_tasks: int | None = None,
+              forced: torch.Tensor | None = None,
+              trace: list | None = None) -> BatchedEnv:
     """Build one plan per row (``repeat`` rows per instance) with ``model``; returns the
     finished env (``env.plans()``, ``env.objective(...)``).
 
@@ -77,10 +79,24 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
     instance's content, the row's sample index ``key_offset + j``) and indexed by the
     construction step and the task / agent index *in its instance*; so the plan of a row does
     not depend on the other instances of the batch, their order or the padding.
+
+    ``forced`` (B, L) long: row b takes task ``forced[b, i]`` at step i where it is >= 0 (it
+    must be one the row may take then: valid, and in the non-delay set with ``nondelay``), and
+    decodes as usual from its first -1 on (the agents still come from the agent rule). The
+    backbone schedule and the random numbers are those of an unforced row, so a row forced
+    along the plan that it would build itself builds that plan (a prefix's completion by the
+    policy: :mod:`.lookahead`). Only with the ``join`` agent rule. ``trace``: a list that
+    receives, step by step, the (B, T) task logits the rows chose from (masked as decoded).
     """
     k = max(1, int(reencode or model.cfg.reencode))
     agent_rule = agent_rule or model.cfg.agents
     env = BatchedEnv(instances, repeat=repeat, safe=True, device=device)
+    if forced is not None:
+        if agent_rule != "join":
+            raise ValueError("forced steps need the join agent rule")
+        forced = torch.as_tensor(forced, dtype=torch.long, device=env.device)
+        if forced.dim() != 2 or forced.shape[0] != env.B:
+            raise ValueError(f"forced must have shape ({env.B}, L), got {tuple(forced.shape)}")
     keys = row_keys(instances, seed, repeat, key_offset, env.device)
     tt = tt_features(env)
     dv = env.device
@@ -120,6 +136,12 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
                 due = torch.where(sched, step + gap, due)
             ok = nondelay_set(env, obs.valid, obs.est) if nondelay else obs.valid
             need = ~fresh & ((ok.sum(1) > 1) if lazy else torch.ones_like(fresh))
+            fm = None
+            if forced is not None and step < forced.shape[1]:
+                f = forced[:, step]
+                fm = (f >= 0) & ~env.done
+                if trace is None:  # a forced row reads no embeddings (with a trace it does)
+                    need &= ~fm
             if bool(need.any()):
                 rows = None if bool(need.all()) else need.nonzero().squeeze(1)
                 ht_r, ha_r = _encode_rows(model, pend, tt, env.inst_of, cache, rows)
@@ -134,6 +156,8 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
             tl = model.task_logits(ht, obs)
             if nondelay:
                 tl = tl.masked_fill(~ok, MASKED)
+            if trace is not None:
+                trace.append(tl)
             if greedy:
                 t = tl.argmax(dim=1)
             else:
@@ -151,6 +175,11 @@ def construct(model: PolicyNet, instances: Sequence[Instance], *, repeat: int = 
                     g = gumbel(keys, step, STREAM_AGENT, sa_idx).view(B, S, A)
                     lp = (lp + g).masked_fill(~cm, -torch.inf)
                 agents = torch.where(cm.any(dim=2), lp.argmax(dim=2), -1)
+            if fm is not None and bool(fm.any()):
+                t = torch.where(fm, f, t)
+                if not bool(ok[env.rows[fm], t[fm]].all()):
+                    raise ValueError(f"forced: a task that may not be taken at step {step}")
+                agents = torch.where(fm[:, None], env.join_agents(t), agents)
             env.step(t, agents)
             step += 1
     return env

@@ -13,6 +13,11 @@ Phase 1, imitation. Training instances are drawn from :mod:`matap.datacenter` wi
 * ``best-nd``: the best of the non-delay readings ``fcfs-nd``/``spt-nd``/``lpt-nd``;
 * ``sample-nd``: the best of ``opt-nd``, the greedy plan and non-delay samples of the
   ``--init`` policy;
+* ``lookahead-nd``: the best of ``opt-nd`` and the one-step lookahead improvement of the
+  ``--init`` policy's greedy plan (:mod:`matap.learned.lookahead`: ``--lookahead-width``
+  tasks tried per step, up to ``--lookahead-passes`` improving passes), which differs from the
+  greedy plan at a few steps; those steps are stored (``focus``) and ``--focus P`` puts a
+  row's depth on one of them with probability P;
 * ``opt-nd``: ``best-nd``, replaced on small instances (:data:`OPT_ND_MAX_TASKS`) by the best
   non-delay plan (:func:`matap.heuristics.nd_search.best_nondelay`, the proven optimum on
   every instance of the ``gaps`` preset), replayed in its own order.
@@ -66,7 +71,10 @@ from .rollout import construct, nondelay_set
 TRAIN_SEED0 = 1_000_000
 SELF_SEED0 = 2_000_000
 VAL_SEED0 = 900_000
-TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd")
+TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd",
+            "lookahead-nd")
+#: the teachers that need the ``--init`` policy
+POLICY_TEACHERS = ("sample-nd", "lookahead-nd")
 #: the ``opt-nd`` teacher searches every non-delay plan of the instances with at most this many
 #: tasks (about 12 tickets), within :data:`OPT_ND_NODES` search nodes; larger ones get ``best-nd``
 OPT_ND_MAX_TASKS = 30
@@ -114,6 +122,9 @@ class TrainConfig:
     init: str = ""  # start from the weights of this checkpoint (fine-tuning); "" from scratch
     follow: bool = False  # replay best-nd plans in their rule's order (imitation_loss)
     nondelay: bool = False  # non-delay decoding in training, validation and self-improvement
+    lookahead_width: int = 4  # lookahead-nd: tasks tried per step (0: the whole non-delay set)
+    lookahead_passes: int = 6  # lookahead-nd: improving passes at most
+    focus: float = 0.0  # probability that a row's depth is one of its plan's focus steps
 
 
 # ---------------------------------------------------------------------------------- teachers
@@ -123,8 +134,9 @@ def rule_name(objective: str) -> str:
 
 def teacher_plan(inst: Instance, objective: str, teacher: str, time_limit: float,
                  seed: int = 0) -> tuple[Plan, float]:
-    """The teacher's plan and its objective value (the evaluator's); every teacher but
-    ``sample-nd`` (which needs a policy: :func:`sample_teacher`)."""
+    """The teacher's plan and its objective value (the evaluator's); every teacher but those of
+    :data:`POLICY_TEACHERS` (which need a policy: :func:`sample_teacher`,
+    :func:`lookahead_teacher`)."""
     from matap.heuristics import rules
 
     if teacher == "rule":
@@ -207,6 +219,34 @@ def sample_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
             d.update({"value": evaluate(inst, plan).objective(cfg.objective),
                       "sequences": [list(map(int, q)) for q in plan.sequences], **extra})
             yield d
+
+
+def lookahead_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
+                      progress: bool = False):
+    """The ``lookahead-nd`` teacher's data: per instance the better of the ``opt-nd`` plan and
+    the lookahead improvement of ``model``'s greedy plan (:func:`matap.learned.lookahead.improve`
+    with ``cfg.lookahead_width`` / ``cfg.lookahead_passes``). A lookahead plan carries its
+    ``order`` and ``focus``: the steps where ``model``'s greedy choice in the plan's own state
+    is not the plan's task (the decisions the lookahead changed). Yields one entry per
+    instance."""
+    from tqdm import tqdm
+
+    from .lookahead import deviations, improve
+
+    model.eval()
+    for s in tqdm(seeds, desc="teacher", disable=not progress):
+        inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
+        plan, val, extra = teacher_plan_opt_nd(inst, cfg.objective)
+        d = {"seed": s, "fcfs": fcfs_value(inst, cfg.objective)}
+        r = improve(model, inst, cfg.objective, passes=cfg.lookahead_passes,
+                    width=cfg.lookahead_width)
+        d["greedy"] = r.greedy_value
+        if r.value < val - 1e-9:
+            plan = r.env.plans()[0]
+            extra = {"order": r.order, "focus": deviations(model, inst, r.order)}
+        d.update({"value": evaluate(inst, plan).objective(cfg.objective),
+                  "sequences": [list(map(int, q)) for q in plan.sequences], **extra})
+        yield d
 
 
 def teacher_plan_opt_nd(inst: Instance, objective: str) -> tuple[Plan, float, dict]:
@@ -316,7 +356,8 @@ def first_in_order(env: BatchedEnv, cons: torch.Tensor,
 
 def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan],
                    gen: torch.Generator, reencode: int, device: str = "cpu",
-                   nondelay: bool = False, follow: list | None = None
+                   nondelay: bool = False, follow: list | None = None,
+                   focus: list | None = None, focus_p: float = 0.0
                    ) -> tuple[torch.Tensor, dict]:
     """Loss of one batch (module docstring); returns (loss, stats). ``nondelay``: the replay
     and the targets keep to the non-delay set and the task distribution is the one non-delay
@@ -327,7 +368,10 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     first), so that its state is the teacher's and the plan's agents are the ones chosen
     there. With several consistent tasks taken in another order, the ``join`` agent of a task
     can differ from the plan's (18 % of the agent targets on 40 tickets,
-    ``bench/studies/policy_diagnostics.py``). None rows keep the set-valued targets."""
+    ``bench/studies/policy_diagnostics.py``). None rows keep the set-valued targets.
+    ``focus``: per plan, steps to train on (or None); with probability ``focus_p`` a row
+    with focus steps is replayed to one of them (minus a random 0..``reencode``-1, so that the
+    step falls among the decoded ones) instead of its random depth."""
     env = BatchedEnv(instances, safe=True, device=device)
     tgt = PlanTargets(env, plans)
     order = follow_order(env, follow)
@@ -338,6 +382,12 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     frac = (torch.rand((), generator=gen, device=dv)
             + 0.1 * torch.randn(env.B, generator=gen, device=dv)).clamp(0, 1)
     depth = (frac * nt.float()).long().clamp(max=nt - 1)
+    if focus is not None and focus_p > 0:
+        for b, fs in enumerate(focus):
+            if fs and float(torch.rand((), generator=gen, device=dv)) < focus_p:
+                k = int(torch.randint(len(fs), (), generator=gen, device=dv))
+                back = int(torch.randint(max(reencode, 1), (), generator=gen, device=dv))
+                depth[b] = max(0, int(fs[k]) - back)
     with torch.no_grad():
         while True:
             act = ((nt - env.n_remaining) < depth) & ~env.done
@@ -579,10 +629,11 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         log(f"initialised from {cfg.init}"
             + (f" (features {a['features']} -> {b['features']}, the new inputs' weights 0)"
                if a["features"] != b["features"] else ""))
-    if cfg.teacher == "sample-nd" and not cfg.init:
+    if cfg.teacher in POLICY_TEACHERS and not cfg.init:
         from matap.errors import MatapInputError
 
-        raise MatapInputError("--teacher sample-nd: needs --init (the policy that samples)")
+        raise MatapInputError(f"--teacher {cfg.teacher}: needs --init (the policy it starts "
+                              f"from)")
     gen = torch.Generator(device=dev).manual_seed(cfg.seed * 7919 + state["step"])
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
 
@@ -596,11 +647,12 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
                 done[d["seed"]] = d
     seeds = [TRAIN_SEED0 + i for i in range(cfg.instances)]
     todo = [s for s in seeds if s not in done]
-    if todo and cfg.teacher == "sample-nd":
+    if todo and cfg.teacher in POLICY_TEACHERS:
         t0 = time.perf_counter()
         with data_path.open("a") as f:
             teacher_model = load_model(cfg.init, dev)[0]  # the init checkpoint, as it ships
-            for d in sample_teacher(teacher_model, todo, cfg, progress):
+            make = sample_teacher if cfg.teacher == "sample-nd" else lookahead_teacher
+            for d in make(teacher_model, todo, cfg, progress):
                 done[d["seed"]] = d
                 f.write(json.dumps(d) + "\n")
                 f.flush()
@@ -676,8 +728,10 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         insts = [inst_of(d["seed"]) if "inst" not in d else d["inst"] for d in batch_d]
         plans = [Plan.from_lists(d["sequences"]) for d in batch_d]
         follow = [d.get("follow", d.get("order")) if cfg.follow else None for d in batch_d]
+        focus = [d.get("focus") for d in batch_d] if cfg.focus > 0 else None
         loss, st = imitation_loss(model, insts, plans, gen, mcfg.reencode, dev,
-                                  nondelay=cfg.nondelay, follow=follow)
+                                  nondelay=cfg.nondelay, follow=follow, focus=focus,
+                                  focus_p=cfg.focus)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)

@@ -1,11 +1,16 @@
-"""Feature layout 2 (the rules' priority positions, agent indices, slack to the start):
-its features carry exactly what the ``-nd`` rules decide by, the one-column path gives the
-full features' values, and widening a layout-1 network changes no plan."""
+"""Feature layouts 2 and 3. Layout 2 (the rules' priority positions, agent indices, slack to
+the start): its features carry exactly what the ``-nd`` rules decide by, the one-column path
+gives the full features' values, and widening a layout-1 network changes no plan. Layout 3
+(remaining work of the ticket, remaining load per skill): its values equal a direct
+computation from the tasks not yet placed at every step, and widening a layout-2 network
+changes no plan."""
 
 from __future__ import annotations
 
+import math
 import random
 
+import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -13,8 +18,9 @@ torch.set_num_threads(1)
 
 from matap import methods as registry  # noqa: E402
 from matap.datacenter import generate  # noqa: E402
-from matap.learned.env import BatchedEnv  # noqa: E402
-from matap.learned.features import n_features, observe  # noqa: E402
+from matap.heuristics._tickets import tickets  # noqa: E402
+from matap.learned.env import CLIP_LOAD, BatchedEnv  # noqa: E402
+from matap.learned.features import feature_layout, n_features, observe  # noqa: E402
 from matap.learned.model import PolicyNet, make_config  # noqa: E402
 from matap.learned.rollout import construct, nondelay_set  # noqa: E402
 from matap.learned.train import widen_features  # noqa: E402
@@ -90,3 +96,80 @@ def test_widened_network_builds_the_same_plans(nondelay: bool) -> None:
         assert _seqs(a) == _seqs(b)
     with pytest.raises(ValueError):
         widen_features(wide, 1)
+
+
+def _instances3(seed: int) -> list:
+    """Instances of three shapes for the layout-3 checks."""
+    rnd = random.Random(seed)
+    return [generate(n, agents=ag, seed=rnd.randrange(10**6)) for n, ag in (
+        (3, AG), (7, {"DR": 3, "HW": 2, "WR": 2, "WS": 1}), (12, None))]
+
+
+def _expected(inst, placed: set[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Layout 3's task and agent extras of ``inst`` after the tasks ``placed``, computed task
+    by task (an oracle independent of the batched tensors)."""
+    dur = inst.duration
+    scale = float(dur.mean()) if inst.n_tasks and dur.mean() > 0 else 1.0
+    tk = tickets(inst)
+    left = [0.0 if u in placed else float(dur[u]) for u in range(inst.n_tasks)]
+    load = []
+    for s in range(inst.n_skills):
+        tot = sum(left[u] for u in range(inst.n_tasks) if inst.required[u, s])
+        load.append(math.log1p(tot / max(len(inst.agents_of_skill[s]), 1) / scale))
+    task = np.zeros((inst.n_tasks, 2))
+    for u in range(inst.n_tasks):
+        g = tk.groups[tk.ticket_of[u]]
+        task[u, 0] = min(sum(left[v] for v in g) / scale, CLIP_LOAD)
+        task[u, 1] = max(load[s] for s in range(inst.n_skills) if inst.required[u, s])
+    agent = np.array([load[s] for s in inst.agent_skill])
+    return task, agent
+
+
+def test_load_features_equal_a_direct_computation_at_every_step() -> None:
+    """On a padded batch (instances of different sizes, each twice), at every step of a random
+    construction, the layout-3 columns equal :func:`_expected` on each row's real tasks and
+    agents, and are 0 on padding."""
+    insts = _instances3(4)
+    env = BatchedEnv(insts, repeat=2, safe=True)
+    g = torch.Generator().manual_seed(1)
+    w2, w3 = n_features(env.S, 2), n_features(env.S, 3)
+    assert w3["task"] - w2["task"] == 2 and w3["agent"] - w2["agent"] == 1
+    assert w3["at"] == w2["at"]
+    placed: list[set[int]] = [set() for _ in range(env.B)]
+    while True:
+        obs = observe(env, at=False, version=3)
+        tx, ax = obs.task_x[:, :, w2["task"]:].double(), obs.agent_x[:, :, w2["agent"]:].double()
+        for b in range(env.B):
+            inst = insts[b // 2]
+            task, agent = _expected(inst, placed[b])
+            T, A = inst.n_tasks, inst.n_agents
+            assert np.allclose(tx[b, :T].numpy(), task, atol=1e-5)
+            assert np.allclose(ax[b, :A, 0].numpy(), agent, atol=1e-5)
+            assert not tx[b, T:].any() and not ax[b, A:].any()
+        if env.all_done:
+            break
+        t = torch.rand(env.B, env.T, generator=g).masked_fill(~obs.valid, -1.0).argmax(dim=1)
+        live = ~env.done
+        for b in torch.nonzero(live).flatten().tolist():
+            placed[b].add(int(t[b]))
+        env.step(t, env.earliest_agents(t))
+
+
+@pytest.mark.parametrize("nondelay", [False, True])
+def test_widened_layout2_network_builds_the_same_plans(nondelay: bool) -> None:
+    """A layout-2 network (random weights, perturbed so that no input is unused) widened to
+    layout 3 builds the same plans, greedy and sampled, and its layout signature names 3."""
+    torch.manual_seed(5)
+    cfg = make_config("tiny", n_skills=4)
+    model = PolicyNet(type(cfg)(**{**cfg.to_dict(), "features": 2})).eval()
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    wide = widen_features(model, 3)
+    assert wide.cfg.features == 3
+    assert feature_layout(4, 3).startswith("matap-features/3 ")
+    insts = _instances3(9)
+    for greedy in (True, False):
+        a = construct(model, insts, greedy=greedy, nondelay=nondelay, seed=2).plans()
+        b = construct(wide, insts, greedy=greedy, nondelay=nondelay, seed=2).plans()
+        assert _seqs(a) == _seqs(b)

@@ -21,8 +21,12 @@ def _flag(argv: list[str], name: str) -> str | None:
 @pytest.mark.parametrize("objective", ["csum", "cmax"])
 def test_the_shipped_stages_are_train_commands_chained(objective: str, tmp_path) -> None:
     plan = recipe.stages(objective)
-    assert [s.name for s in plan] == ["layout1", "layout2", "opt", "settle"]
-    assert [s.ships for s in plan] == ["{objective}.pt", None, None, "{objective}-nd.pt"]
+    names = ["layout1", "layout2", "opt", "settle"] + (["layout3"] if objective == "csum" else [])
+    assert [s.name for s in plan] == names
+    ships = ["{objective}.pt", None, None, "{objective}-nd.pt"]
+    if objective == "csum":  # stage 5 gives csum-nd.pt
+        ships = ships[:3] + [None, "{objective}-nd.pt"]
+    assert [s.ships for s in plan] == ships
     parser = build_parser()
     argvs = [recipe.stage_argv(objective, tmp_path, i, plan, []) for i in range(len(plan))]
     for i, argv in enumerate(argvs):
@@ -33,16 +37,51 @@ def test_the_shipped_stages_are_train_commands_chained(objective: str, tmp_path)
     assert _flag(argvs[1], "--init") == str(tmp_path / "1-layout1" / "best.pt")
     assert _flag(argvs[2], "--init") == str(tmp_path / "2-layout2" / "best.pt")
     assert _flag(argvs[3], "--init") == str(tmp_path / "3-opt" / "last.pt")
-    for argv in argvs[1:]:  # the shipped policy's decoding and layout from stage 2 on
+    for argv in argvs[1:]:  # the shipped policy's decoding from stage 2 on
         assert {"--nondelay", "--follow"} <= set(argv)
-        assert _flag(argv, "--features") == "2" and _flag(argv, "--agent-choice") == "join"
-    assert [_flag(a, "--teacher") for a in argvs] == ["ls", "best-nd", "sample-nd", "sample-nd"]
-    assert [_flag(a, "--lr") for a in argvs[1:]] == ["1e-4", "3e-4", "1e-4"]
+        assert _flag(argv, "--agent-choice") == "join"
+    assert [_flag(a, "--features") for a in argvs[1:4]] == ["2", "2", "2"]
+    assert [_flag(a, "--teacher") for a in argvs[:4]] == ["ls", "best-nd", "sample-nd",
+                                                          "sample-nd"]
+    assert [_flag(a, "--lr") for a in argvs[1:4]] == ["1e-4", "3e-4", "1e-4"]
     assert plan[3].teacher_from == 2
     assert (_flag(argvs[1], "--tickets") is not None) == (objective == "csum")
+    if objective == "csum":
+        assert _flag(argvs[4], "--init") == str(tmp_path / "4-settle" / "best.pt")
+        assert _flag(argvs[4], "--features") == "3" and _flag(argvs[4], "--samples") == "16"
+        assert plan[4].teacher_from is None  # samples its own start, the stage-4 policy
     (tmp_path / "3-opt").mkdir()
     (tmp_path / "3-opt" / "last.pt").write_bytes(b"")
     assert "--resume" in recipe.stage_argv(objective, tmp_path, 2, plan, [])
+
+
+def test_the_layout3_stage_is_the_command_of_the_shipped_csum_file() -> None:
+    """Stage 5's flags are those recorded in the shipped ``csum-nd.pt`` (its command less the
+    run folder, the init and --no-progress)."""
+    from matap.learned.inference import CHECKPOINT_DIR
+
+    ck = torch.load(CHECKPOINT_DIR / "csum-nd.pt", map_location="cpu", weights_only=False)
+    cmd = list(ck["command"][2:])
+    for flag in ("--out", "--init"):
+        i = cmd.index(flag)
+        del cmd[i : i + 2]
+    cmd = [a for a in cmd if a != "--no-progress"]
+    st = recipe.stages("csum")[4]
+    assert cmd[:2] == ["--objective", "csum"]
+    assert sorted(_pairs(cmd[2:])) == sorted(_pairs(list(st.flags)))
+
+
+def _pairs(argv: list[str]) -> list[tuple[str, str | None]]:
+    """Flags with their values (None for a switch), order-free."""
+    out, i = [], 0
+    while i < len(argv):
+        if i + 1 < len(argv) and not argv[i + 1].startswith("--"):
+            out.append((argv[i], argv[i + 1]))
+            i += 2
+        else:
+            out.append((argv[i], None))
+            i += 1
+    return out
 
 
 _TINY = ("--model", "tiny", "--instances", "4", "--epochs", "1", "--batch", "2", "--val", "2",

@@ -290,3 +290,30 @@ def test_redo_drops_the_stored_rows_of_the_methods_named(folder, tmp_path):
     again = _rows(out / "results.csv")
     assert sorted(tuple(r[k] for k in key) for r in again if r["method"] == "spt") == sorted(
         tuple(r[k] for k in key) for r in before if r["method"] == "spt")
+
+
+def test_redo_with_an_objective_drops_only_that_objectives_rows(folder, tmp_path):
+    """``--objective O --redo M`` recomputes M's rows of O only; M's rows of the other
+    objective stay as they were, and the report, whose rows now come from two runs, lists both
+    commands in order (``commands.txt``)."""
+    out = tmp_path / "t2o"
+    base = ("--instances", str(folder), "--out", str(out), "--methods", "lpt")
+    assert _bench(*base) == 0
+    before = _rows(out / "results.csv")
+    assert {r["objective"] for r in before} == {"csum", "cmax"}
+    (out / "commands.txt").unlink()  # a folder written before the log: seeded from report.md
+    first = (out / "report.md").read_text().split("```")[1].strip()
+    assert _bench(*base, "--objective", "csum", "--redo", "lpt") == 0
+    after = _rows(out / "results.csv")
+    key = ("instance", "objective", "variance", "threshold", "realized", "hindsight")
+    assert sorted(tuple(r[k] for k in key) for r in after) == sorted(
+        tuple(r[k] for k in key) for r in before)  # deterministic: the same values come back
+    cmax_time = {(r["instance"], r["variance"], r["threshold"]): r["time_s"]
+                 for r in before if r["objective"] == "cmax"}
+    assert {(r["instance"], r["variance"], r["threshold"]): r["time_s"]
+            for r in after if r["objective"] == "cmax"} == cmax_time  # not recomputed
+    cmds = (out / "commands.txt").read_text().splitlines()
+    assert len(cmds) == 2 and cmds[0] == first and "--redo lpt" in cmds[1]
+    text = (out / "report.md").read_text()
+    assert "Produced by (in this order" in text
+    assert text.index(cmds[0]) < text.index(cmds[1])

@@ -268,14 +268,14 @@ def main(argv: list[str] | None = None) -> int:
               flush=True)
     results["teachers"] = {}
     if args.n_teachers:
-        from matap.learned.train import TEACHERS, teacher_plan
+        from matap.learned.train import POLICY_TEACHERS, TEACHERS, teacher_plan
 
         insts = _instances(args.n_teachers, 40, DEFAULT, offset=300_000)
         for obj in objectives:
             f = _values("fcfs", insts, obj)[0]
             results["teachers"][obj] = {}
             for tch in TEACHERS:
-                if tch == "sample-nd":  # needs a policy to sample (train.sample_teacher)
+                if tch in POLICY_TEACHERS:  # need a policy (train.sample_teacher, ...)
                     continue
                 t0 = time.perf_counter()
                 v = np.array([teacher_plan(i, obj, tch, args.teacher_time)[1] for i in insts])

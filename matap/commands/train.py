@@ -9,7 +9,8 @@ ORDER = 80
 
 #: ``matap.learned.train.TEACHERS`` (repeated here so that a bad flag fails before torch loads;
 #: ``tests/test_learned_train.py`` checks that the two agree)
-TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd")
+TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd",
+            "lookahead-nd")
 
 
 def add_arguments(p) -> None:
@@ -23,8 +24,9 @@ def add_arguments(p) -> None:
     p.add_argument("--heads", type=int, default=None)
     p.add_argument("--reencode", type=int, default=None, help="backbone every k steps")
     p.add_argument("--features", type=int, default=None,
-                   help="feature layout: 1 (default) or 2 (adds the rules' priority positions; "
-                        "--init from a layout-1 checkpoint widens it with zero weights)")
+                   help="feature layout: 1 (default), 2 (adds the rules' priority positions) or 3 "
+                        "(2 plus the remaining work of the ticket and per skill); --init from "
+                        "a narrower checkpoint widens it with zero weights")
     p.add_argument("--nondelay", action="store_true",
                    help="non-delay decoding in training, validation and self-improvement (for "
                         "the shipped policy's decoding; pair with --teacher best-nd, whose plans "
@@ -45,7 +47,9 @@ def add_arguments(p) -> None:
     p.add_argument("--teacher", default="ls",
                    help="rule, rules, rules+ls, ls, best+ls, best-nd, sample-nd (the best of best-nd "
                         "and --samples non-delay samples of the --init policy), opt-nd (best-nd, "
-                        "and on small instances the best non-delay plan; default ls)")
+                        "and on small instances the best non-delay plan), lookahead-nd (the "
+                        "better of opt-nd and the --init policy's greedy plan improved by "
+                        "one-step lookahead; default ls)")
     p.add_argument("--teacher-time", type=float, default=0.25, help="seconds of ls per instance")
     p.add_argument("--instances", type=int, default=400, help="imitation instances")
     p.add_argument("--epochs", type=float, default=4.0)
@@ -58,6 +62,13 @@ def add_arguments(p) -> None:
     p.add_argument("--samples", type=int, default=16)
     p.add_argument("--temperature", type=float, default=1.0,
                    help="sampling temperature of self-improvement")
+    p.add_argument("--lookahead-width", type=int, default=4,
+                   help="lookahead-nd: tasks tried per step besides the greedy one (0: all)")
+    p.add_argument("--lookahead-passes", type=int, default=6,
+                   help="lookahead-nd: improving passes at most")
+    p.add_argument("--focus", type=float, default=0.0,
+                   help="probability that a training row is replayed to one of the steps "
+                        "the lookahead changed (lookahead-nd; 0: random depths only)")
     p.add_argument("--polish-time", type=float, default=0.0,
                    help="seconds of ls on each round's best sample (0: none)")
     p.add_argument("--round-steps", type=int, default=2)
@@ -143,6 +154,10 @@ def run(args) -> int:
             flag = "--" + name.replace("_", "-")
             raise MatapInputError(f"{flag}: must be >= 1, got {getattr(args, name)}")
     nonneg_int("--self-rounds", args.self_rounds)
+    nonneg_int("--lookahead-width", args.lookahead_width)
+    nonneg_int("--lookahead-passes", args.lookahead_passes)
+    if not 0.0 <= args.focus <= 1.0:
+        raise MatapInputError(f"--focus: must be in [0, 1], got {args.focus}")
     seed_arg("--seed", args.seed)
     agent_list = [parse_agents(a) for a in str(args.agents).split(";") if a.strip()]
     if not agent_list:
@@ -193,11 +208,16 @@ def run(args) -> int:
         raise MatapInputError(f"--device: must be cpu or cuda (when present), got {device!r}")
     from matap.jsonio import check_output_path
 
-    if args.follow and not (args.nondelay and args.teacher in ("best-nd", "sample-nd", "opt-nd")):
-        raise MatapInputError("--follow: needs --nondelay and --teacher best-nd, sample-nd or "
-                              "opt-nd")
-    if args.teacher == "sample-nd" and not (args.nondelay and args.follow and args.init):
-        raise MatapInputError("--teacher sample-nd: needs --nondelay --follow --init CKPT")
+    nd_teachers = ("best-nd", "sample-nd", "opt-nd", "lookahead-nd")
+    if args.follow and not (args.nondelay and args.teacher in nd_teachers):
+        raise MatapInputError("--follow: needs --nondelay and --teacher best-nd, sample-nd, "
+                              "opt-nd or lookahead-nd")
+    if args.teacher in ("sample-nd", "lookahead-nd") and not (
+            args.nondelay and args.follow and args.init):
+        raise MatapInputError(f"--teacher {args.teacher}: needs --nondelay --follow --init CKPT")
+    if args.focus > 0 and args.teacher != "lookahead-nd":
+        raise MatapInputError("--focus: needs --teacher lookahead-nd (the teacher that marks "
+                              "the steps)")
     check_output_path(out / "last.pt")  # under a file, not writable: one line, before training
     cfg = TrainConfig(
         objective=args.objective, model=args.model, model_overrides=overrides,
@@ -209,6 +229,8 @@ def run(args) -> int:
         round_steps=args.round_steps, val=args.val,
         val_every=args.val_every, seed=args.seed, threads=args.threads, device=device,
         init=args.init, nondelay=args.nondelay, follow=args.follow,
+        lookahead_width=args.lookahead_width, lookahead_passes=args.lookahead_passes,
+        focus=args.focus,
     )
     command = getattr(args, "stage_command", None) or (
         ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py"))
