@@ -31,7 +31,8 @@ from .rollout import construct
 @dataclass
 class Improved:
     """The result of :func:`improve`: the best plan's task order (its construction order),
-    its value, the greedy plan's value, the passes that improved and the completions run."""
+    its value, the greedy plan's value, the passes that improved, the completions run and the
+    steps of the order where the network's greedy choice is another task (:func:`deviations`)."""
 
     order: list[int]
     value: float
@@ -39,29 +40,37 @@ class Improved:
     improved: int
     rollouts: int
     env: BatchedEnv  # a finished env of one row holding the best plan (``env.plans()[0]``)
+    focus: list[int]
 
 
-def _alternatives(model: PolicyNet, inst: Instance, order: list[int], seed: int,
-                  width: int) -> tuple[BatchedEnv, list[tuple[int, int]]]:
-    """The construction forced along ``order`` and, at each of its steps, the ``width``
-    tasks of the non-delay set that the network ranks highest after the one ``order`` takes
-    (``width`` 0: all of them), as (step, task)."""
+def _traced(model: PolicyNet, inst: Instance, seed: int,
+            order: list[int] | None = None) -> tuple[BatchedEnv, list]:
+    """The greedy construction (forced along ``order`` when given) and its task logits, step by
+    step (``construct``'s ``trace``)."""
     trace: list = []
-    env = construct(model, [inst], nondelay=True, seed=seed,
-                    forced=torch.tensor([order], dtype=torch.long), trace=trace)
+    forced = None if order is None else torch.tensor([order], dtype=torch.long)
+    env = construct(model, [inst], nondelay=True, seed=seed, forced=forced, trace=trace)
+    return env, trace
+
+
+def _alternatives(order: list[int], trace: list, width: int) -> list[tuple[int, int]]:
+    """At each step of ``order`` (traced: :func:`_traced`), the ``width`` tasks of the
+    non-delay set that the network ranks highest after the one ``order`` takes (``width`` 0:
+    all of them), as (step, task)."""
     cand = []
     for i, tl in enumerate(trace):
         row = tl[0].clone()
         row[order[i]] = -torch.inf
-        ok = torch.isfinite(row) & (row > MASKED / 2)
-        idx = ok.nonzero().flatten()
-        if len(idx) == 0:
-            continue
+        idx = (torch.isfinite(row) & (row > MASKED / 2)).nonzero().flatten()
         idx = idx[row[idx].argsort(descending=True)]
         if width:
             idx = idx[:width]
         cand += [(i, int(c)) for c in idx.tolist()]
-    return env, cand
+    return cand
+
+
+def _focus(order: list[int], trace: list) -> list[int]:
+    return [i for i, tl in enumerate(trace) if int(tl[0].argmax()) != order[i]]
 
 
 def improve(model: PolicyNet, inst: Instance, objective: str, *, passes: int = 3,
@@ -71,15 +80,12 @@ def improve(model: PolicyNet, inst: Instance, objective: str, *, passes: int = 3
     at a time), trying at each step the ``width`` tasks the network ranks next (0: every task
     of the non-delay set). Deterministic for a given (model, instance, seed)."""
     model.eval()
-    env = construct(model, [inst], nondelay=True, seed=seed)
+    env, trace = _traced(model, inst, seed)
     order = [int(t) for t, _ in env.actions(0)]
     value = float(env.objective(objective)[0])
     greedy_value, improved, rollouts = value, 0, 0
-    best_env = env
     for _ in range(passes):
-        _, cand = _alternatives(model, inst, order, seed, width)
-        if not cand:
-            break
+        cand = _alternatives(order, trace, width)
         best = None
         for j in range(0, len(cand), max_rows):
             chunk = cand[j : j + max_rows]
@@ -99,16 +105,11 @@ def improve(model: PolicyNet, inst: Instance, objective: str, *, passes: int = 3
         value, e, r = best
         order = [int(t) for t, _ in e.actions(r)]
         improved += 1
-    if improved:
-        best_env = construct(model, [inst], nondelay=True, seed=seed,
-                             forced=torch.tensor([order], dtype=torch.long))
-    return Improved(order, value, greedy_value, improved, rollouts, best_env)
+        env, trace = _traced(model, inst, seed, order)
+    return Improved(order, value, greedy_value, improved, rollouts, env, _focus(order, trace))
 
 
 def deviations(model: PolicyNet, inst: Instance, order: list[int], seed: int = 0) -> list[int]:
     """The steps of the construction forced along ``order`` at which ``model``'s greedy
     non-delay choice is not ``order``'s task."""
-    trace: list = []
-    construct(model, [inst], nondelay=True, seed=seed,
-              forced=torch.tensor([order], dtype=torch.long), trace=trace)
-    return [i for i, tl in enumerate(trace) if int(tl[0].argmax()) != order[i]]
+    return _focus(order, _traced(model, inst, seed, order)[1])

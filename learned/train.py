@@ -231,7 +231,7 @@ def lookahead_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
     instance."""
     from tqdm import tqdm
 
-    from .lookahead import deviations, improve
+    from .lookahead import improve
 
     model.eval()
     for s in tqdm(seeds, desc="teacher", disable=not progress):
@@ -243,7 +243,7 @@ def lookahead_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
         d["greedy"] = r.greedy_value
         if r.value < val - 1e-9:
             plan = r.env.plans()[0]
-            extra = {"order": r.order, "focus": deviations(model, inst, r.order)}
+            extra = {"order": r.order, "focus": r.focus}
         d.update({"value": evaluate(inst, plan).objective(cfg.objective),
                   "sequences": [list(map(int, q)) for q in plan.sequences], **extra})
         yield d

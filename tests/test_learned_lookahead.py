@@ -114,8 +114,9 @@ def test_lookahead_is_never_worse_than_greedy_and_replays_to_its_value(objective
         z = improve(model, inst, objective, passes=0)
         assert z.value == pytest.approx(gv) and z.improved == 0
         assert deviations(model, inst, z.order) == []
+        assert r.focus == deviations(model, inst, r.order)
         if r.improved:
-            assert deviations(model, inst, r.order)
+            assert r.focus
 
 
 def test_lookahead_improves_somewhere() -> None:
