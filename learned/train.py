@@ -125,6 +125,7 @@ class TrainConfig:
     lookahead_width: int = 4  # lookahead-nd: tasks tried per step (0: the whole non-delay set)
     lookahead_passes: int = 6  # lookahead-nd: improving passes at most
     focus: float = 0.0  # probability that a row's depth is one of its plan's focus steps
+    focus_weight: float = 1.0  # weight of a focus step in the imitation loss (the others: 1)
 
 
 # ---------------------------------------------------------------------------------- teachers
@@ -357,8 +358,8 @@ def first_in_order(env: BatchedEnv, cons: torch.Tensor,
 def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan],
                    gen: torch.Generator, reencode: int, device: str = "cpu",
                    nondelay: bool = False, follow: list | None = None,
-                   focus: list | None = None, focus_p: float = 0.0
-                   ) -> tuple[torch.Tensor, dict]:
+                   focus: list | None = None, focus_p: float = 0.0,
+                   focus_weight: float = 1.0) -> tuple[torch.Tensor, dict]:
     """Loss of one batch (module docstring); returns (loss, stats). ``nondelay``: the replay
     and the targets keep to the non-delay set and the task distribution is the one non-delay
     decoding samples from (:func:`matap.learned.rollout.nondelay_set`); rows whose plan leaves
@@ -371,7 +372,11 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     ``bench/studies/policy_diagnostics.py``). None rows keep the set-valued targets.
     ``focus``: per plan, steps to train on (or None); with probability ``focus_p`` a row
     with focus steps is replayed to one of them (minus a random 0..``reencode``-1, so that the
-    step falls among the decoded ones) instead of its random depth."""
+    step falls among the decoded ones) instead of its random depth. ``focus_weight``: the
+    weight of a decoded step that is one of its row's focus steps (the others weigh 1; the loss
+    is the weighted mean), so that the few decisions a lookahead changed are not drowned by the
+    many it kept. Stats: ``samples`` (decoded steps), ``task_acc`` (the network's argmax is a
+    target), ``focus_steps`` and ``focus_acc`` (the same over focus steps)."""
     env = BatchedEnv(instances, safe=True, device=device)
     tgt = PlanTargets(env, plans)
     order = follow_order(env, follow)
@@ -382,6 +387,13 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     frac = (torch.rand((), generator=gen, device=dv)
             + 0.1 * torch.randn(env.B, generator=gen, device=dv)).clamp(0, 1)
     depth = (frac * nt.float()).long().clamp(max=nt - 1)
+    fmat = None
+    if focus is not None and any(focus):
+        F = max(len(fs or []) for fs in focus)
+        fmat = torch.full((env.B, F), -1, dtype=torch.long, device=dv)
+        for b, fs in enumerate(focus):
+            if fs:
+                fmat[b, : len(fs)] = torch.as_tensor(fs, dtype=torch.long, device=dv)
     if focus is not None and focus_p > 0:
         for b, fs in enumerate(focus):
             if fs and float(torch.rand((), generator=gen, device=dv)) < focus_p:
@@ -410,6 +422,8 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     total = torch.zeros((), device=env.device)
     n = 0
     hits = 0
+    wsum = 0.0
+    f_n = f_hits = 0
     for j in range(reencode):
         if j:
             obs = observe(env, version=model.cfg.features)
@@ -426,7 +440,14 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
         live = live & cons.any(1)
         logp = torch.log_softmax(tl, dim=1)
         lt = -torch.logsumexp(logp.masked_fill(~cons, -1e9), dim=1)
-        hits += int((cons[env.rows, tl.argmax(1)] & live).sum())
+        hit = cons[env.rows, tl.argmax(1)] & live
+        hits += int(hit.sum())
+        w = live.float()
+        if fmat is not None:
+            at_focus = (fmat == (nt - env.n_remaining)[:, None]).any(1) & live
+            f_n += int(at_focus.sum())
+            f_hits += int((hit & at_focus).sum())
+            w = w + (focus_weight - 1.0) * at_focus.float()
         t = _pick(cons, gen)
         cm = env.agent_choice_mask(t)
         ta = tgt.agents(t)
@@ -436,13 +457,15 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
         else:
             lp = agent_log_probs(model.agent_logits(ha, ht, obs, t), cm)  # (B, S, A)
             la = -(torch.gather(lp, 2, ta.clamp(min=0)[:, :, None]).squeeze(2) * use).sum(1)
-        total = total + ((lt + la) * live).sum()
+        total = total + ((lt + la) * w).sum()
+        wsum += float(w.sum())
         n += int(live.sum())
         with torch.no_grad():
             env.step(t, torch.where(use, ta, -1), active=live)
             tgt.advance(t, live)
-    loss = total / max(n, 1)
-    return loss, {"samples": n, "task_acc": hits / max(n, 1)}
+    loss = total / max(wsum, 1.0)
+    return loss, {"samples": n, "task_acc": hits / max(n, 1), "focus_steps": f_n,
+                  "focus_acc": f_hits / max(f_n, 1)}
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -728,10 +751,11 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         insts = [inst_of(d["seed"]) if "inst" not in d else d["inst"] for d in batch_d]
         plans = [Plan.from_lists(d["sequences"]) for d in batch_d]
         follow = [d.get("follow", d.get("order")) if cfg.follow else None for d in batch_d]
-        focus = [d.get("focus") for d in batch_d] if cfg.focus > 0 else None
+        focus = ([d.get("focus") for d in batch_d]
+                 if cfg.focus > 0 or cfg.focus_weight != 1 else None)
         loss, st = imitation_loss(model, insts, plans, gen, mcfg.reencode, dev,
                                   nondelay=cfg.nondelay, follow=follow, focus=focus,
-                                  focus_p=cfg.focus)
+                                  focus_p=cfg.focus, focus_weight=cfg.focus_weight)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import random
 
+import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -155,6 +156,28 @@ def test_lookahead_teacher_entries_and_a_focused_run(tmp_path) -> None:
     loss, st = imitation_loss(model.train(), insts, plans, gen, 2, nondelay=True,
                               follow=follow, focus=focus, focus_p=1.0)
     assert torch.isfinite(loss) and st["samples"] > 0
+    # every row with focus steps is replayed to one of them, so each decodes at least one (a
+    # random network's lookahead may change nothing here: mark a middle step of every plan)
+    focus = [f or [inst.n_tasks // 2] for f, inst in zip(focus, insts, strict=True)]
+    loss, st = imitation_loss(model, insts, plans, torch.Generator().manual_seed(0), 2,
+                              nondelay=True, follow=follow, focus=focus, focus_p=1.0)
+    assert st["focus_steps"] >= len(insts)
+    # --focus-weight W: the weighted mean (S_other + W S_focus) / (n_other + W n_focus); the
+    # same generator seed replays the same rows, so three weights pin both sums
+    n, nf = st["samples"], st["focus_steps"]
+    vals = {}
+    for w in (1.0, 3.0, 10.0):
+        lw, sw = imitation_loss(model, insts, plans, torch.Generator().manual_seed(0), 2,
+                                nondelay=True, follow=follow, focus=focus, focus_p=1.0,
+                                focus_weight=w)
+        assert (sw["samples"], sw["focus_steps"]) == (n, nf)
+        vals[w] = float(lw.detach())
+    assert vals[1.0] == pytest.approx(float(loss))
+    # solve for the two sums from W = 1 and 3, then predict W = 10
+    a = np.array([[1.0, 1.0], [1.0, 3.0]])
+    b = np.array([vals[1.0] * n, vals[3.0] * (n - nf + 3 * nf)])
+    s_other, s_focus = np.linalg.solve(a, b)
+    assert vals[10.0] == pytest.approx((s_other + 10 * s_focus) / (n - nf + 10 * nf), rel=1e-4)
     init = tmp_path / "init.pt"
     save_checkpoint(init, model, cfg, {"step": 0})
     cfg2 = TrainConfig(**{**cfg.__dict__, "init": str(init)})

@@ -146,11 +146,13 @@ def test_train_cli_runs_and_rejects_bad_flags(tmp_path, capsys) -> None:
 
     assert CLI_TEACHERS == TEACHERS  # the command's early check knows every teacher
     for flag, value in (("--teacher", "oracle"), ("--model", "huge"), ("--batch", "0"),
-                        ("--features", "4"), ("--focus", "0.5"), ("--lookahead-width", "-1")):
+                        ("--features", "4"), ("--focus", "0.5"), ("--lookahead-width", "-1"),
+                        ("--focus-weight", "3")):
         assert main(base + [flag, value]) == 2
         err = capsys.readouterr().err
         assert flag in err and "Traceback" not in err and err.count("\n") == 1
     for extra in (["--teacher", "lookahead-nd", "--focus", "2"],  # focus out of [0, 1]
+                  ["--teacher", "lookahead-nd", "--focus-weight", "0"],  # weight not > 0
                   ["--teacher", "lookahead-nd", "--nondelay", "--follow"]):  # no --init
         assert main(base + extra) == 2
         err = capsys.readouterr().err

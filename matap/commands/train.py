@@ -69,6 +69,9 @@ def add_arguments(p) -> None:
     p.add_argument("--focus", type=float, default=0.0,
                    help="probability that a training row is replayed to one of the steps "
                         "the lookahead changed (lookahead-nd; 0: random depths only)")
+    p.add_argument("--focus-weight", type=float, default=1.0,
+                   help="weight of a step the lookahead changed in the imitation loss, the "
+                        "other steps weighing 1 (lookahead-nd; default 1)")
     p.add_argument("--polish-time", type=float, default=0.0,
                    help="seconds of ls on each round's best sample (0: none)")
     p.add_argument("--round-steps", type=int, default=2)
@@ -218,6 +221,10 @@ def run(args) -> int:
     if args.focus > 0 and args.teacher != "lookahead-nd":
         raise MatapInputError("--focus: needs --teacher lookahead-nd (the teacher that marks "
                               "the steps)")
+    positive_float("--focus-weight", args.focus_weight)
+    if args.focus_weight != 1.0 and args.teacher != "lookahead-nd":
+        raise MatapInputError("--focus-weight: needs --teacher lookahead-nd (the teacher that "
+                              "marks the steps)")
     check_output_path(out / "last.pt")  # under a file, not writable: one line, before training
     cfg = TrainConfig(
         objective=args.objective, model=args.model, model_overrides=overrides,
@@ -230,7 +237,7 @@ def run(args) -> int:
         val_every=args.val_every, seed=args.seed, threads=args.threads, device=device,
         init=args.init, nondelay=args.nondelay, follow=args.follow,
         lookahead_width=args.lookahead_width, lookahead_passes=args.lookahead_passes,
-        focus=args.focus,
+        focus=args.focus, focus_weight=args.focus_weight,
     )
     command = getattr(args, "stage_command", None) or (
         ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py"))
