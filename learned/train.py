@@ -463,7 +463,7 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
         with torch.no_grad():
             env.step(t, torch.where(use, ta, -1), active=live)
             tgt.advance(t, live)
-    loss = total / max(wsum, 1.0)
+    loss = total / wsum if wsum > 0 else total
     return loss, {"samples": n, "task_acc": hits / max(n, 1), "focus_steps": f_n,
                   "focus_acc": f_hits / max(f_n, 1)}
 
