@@ -290,7 +290,8 @@ def test_policy_methods_are_registered_and_batched() -> None:
     assert vals["policy-nd-sample"] == vals["policy-sample"]
 
 
-@pytest.mark.parametrize("objective", ["csum", "cmax"])
+# the C_sum checkpoint takes the same code path; slow (about a minute), kept out of the default run
+@pytest.mark.parametrize("objective", [pytest.param("csum", marks=pytest.mark.slow), "cmax"])
 def test_lazy_backbone_passes_give_the_same_plans(objective: str) -> None:
     """With the ``join`` agent rule the backbone runs only on the rows with a real choice, when
     the first one comes (``construct(lazy=True)``, the default): the same plans as running every

@@ -134,7 +134,7 @@ def test_lookahead_teacher_entries_and_a_focused_run(tmp_path) -> None:
     replay to the focus steps trains (``imitation_loss`` with ``focus_p`` 1) and a whole run
     with that teacher and ``focus`` checkpoints."""
     model = _model(3)
-    cfg = TrainConfig(objective="cmax", model="tiny", tickets=[8, 3], agents=AG,
+    cfg = TrainConfig(objective="cmax", model="tiny", tickets=[6, 3], agents=AG,
                       teacher="lookahead-nd", instances=6, epochs=2, batch=4, val=2,
                       val_every=2, ckpt_every=1, threads=1, nondelay=True, follow=True,
                       lookahead_width=0, lookahead_passes=2, focus=0.5,
@@ -172,7 +172,7 @@ def test_lookahead_teacher_entries_and_a_focused_run(tmp_path) -> None:
                                 focus_weight=w)
         assert (sw["samples"], sw["focus_steps"]) == (n, nf)
         vals[w] = float(lw.detach())
-    assert vals[1.0] == pytest.approx(float(loss))
+    assert vals[1.0] == pytest.approx(float(loss.detach()))
     # solve for the two sums from W = 1 and 3, then predict W = 10
     a = np.array([[1.0, 1.0], [1.0, 3.0]])
     b = np.array([vals[1.0] * n, vals[3.0] * (n - nf + 3 * nf)])
