@@ -376,7 +376,7 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     weight of a decoded step that is one of its row's focus steps (the others weigh 1; the loss
     is the weighted mean), so that the few decisions a lookahead changed are not drowned by the
     many it kept. Stats: ``samples`` (decoded steps), ``task_acc`` (the network's argmax is a
-    target), ``focus_steps`` and ``focus_acc`` (the same over focus steps)."""
+    target) and ``focus_steps`` (decoded steps that are focus steps)."""
     env = BatchedEnv(instances, safe=True, device=device)
     tgt = PlanTargets(env, plans)
     order = follow_order(env, follow)
@@ -423,7 +423,7 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     n = 0
     hits = 0
     wsum = 0.0
-    f_n = f_hits = 0
+    f_n = 0
     for j in range(reencode):
         if j:
             obs = observe(env, version=model.cfg.features)
@@ -440,13 +440,11 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
         live = live & cons.any(1)
         logp = torch.log_softmax(tl, dim=1)
         lt = -torch.logsumexp(logp.masked_fill(~cons, -1e9), dim=1)
-        hit = cons[env.rows, tl.argmax(1)] & live
-        hits += int(hit.sum())
+        hits += int((cons[env.rows, tl.argmax(1)] & live).sum())
         w = live.float()
         if fmat is not None:
             at_focus = (fmat == (nt - env.n_remaining)[:, None]).any(1) & live
             f_n += int(at_focus.sum())
-            f_hits += int((hit & at_focus).sum())
             w = w + (focus_weight - 1.0) * at_focus.float()
         t = _pick(cons, gen)
         cm = env.agent_choice_mask(t)
@@ -464,8 +462,7 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
             env.step(t, torch.where(use, ta, -1), active=live)
             tgt.advance(t, live)
     loss = total / wsum if wsum > 0 else total
-    return loss, {"samples": n, "task_acc": hits / max(n, 1), "focus_steps": f_n,
-                  "focus_acc": f_hits / max(f_n, 1)}
+    return loss, {"samples": n, "task_acc": hits / max(n, 1), "focus_steps": f_n}
 
 
 # ---------------------------------------------------------------------------------- helpers

@@ -20,13 +20,13 @@ cmax,csum] [--tickets 40] [--out reports/greedy-seeds.md]``.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from pathlib import Path
 
 import numpy as np
 
 from matap.bench.header import report_header, study_command
+from matap.bench.studies.table1_compare import _mean_se
 
 ROOT = Path(__file__).resolve().parents[2]
 REPORT = ROOT / "reports" / "greedy-seeds.md"
@@ -76,9 +76,8 @@ def summary(res: dict) -> dict[str, list[dict]]:
         rows[obj] = []
         for k in ks:
             best = change(v[:k].min(0))
-            d = rule - best
-            se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else 0.0
-            rows[obj].append({"k": k, "change": float(best.mean()), "margin": float(d.mean()),
+            margin, se = _mean_se(rule - best)
+            rows[obj].append({"k": k, "change": float(best.mean()), "margin": margin,
                               "se": se, "time_s": float(sum(r["times"][:k]))})
     return rows
 
