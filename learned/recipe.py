@@ -1,8 +1,7 @@
 """The shipped checkpoints' training lineage as one command: ``matap train --recipe shipped``.
 
 The shipped weights were not trained in one run (``learned/checkpoints/MODEL_CARD.md``): per
-objective, four (C_max) or five (C_sum) ``matap train`` runs, each starting from the one
-before.
+objective, five ``matap train`` runs, each starting from the one before.
 
 1. ``layout1``: the paper's action space from scratch (issue 7; profile ``spec``, teacher
    ``ls``): ``<objective>.pt``, the weights of ``policy-paper``.
@@ -12,10 +11,12 @@ before.
    stage-2 policy), 80 % of the curriculum on 3-6 tickets (session 6, first run).
 4. ``settle``: the same teacher data (copied from stage 3, so it is not sampled again from its
    own start) at a lower learning rate, from stage 3's last weights (session 6, second run).
-   For C_max this gives ``cmax-nd.pt``, the weights of ``policy``.
-5. ``layout3`` (C_sum only): widened to feature layout 3 (remaining work of the ticket and per
+5. C_sum, ``layout3``: widened to feature layout 3 (remaining work of the ticket and per
    skill), teacher ``sample-nd`` with 16 samples of the stage-4 policy, 60 % of the
    curriculum on 40 tickets (session 10): ``csum-nd.pt``, the weights of ``policy``.
+   C_max, ``lookahead``: widened to feature layout 3, teacher ``lookahead-nd`` (the stage-4
+   policy's greedy plan improved by one-step lookahead, width 4, 6 passes), half the
+   curriculum on 40 tickets (sessions 10-12, the run ``cmax_la3``): ``cmax-nd.pt``.
 
 Each stage runs in its own folder ``OUT/<n>-<name>`` and is the ``matap train`` command that
 :func:`stage_argv` builds (printed before it runs, recorded in its checkpoints). A finished
@@ -56,8 +57,8 @@ class Stage:
 
 
 def stages(objective: str) -> list[Stage]:
-    """The stages of the shipped recipe for ``objective`` (the flags of the model card's
-    commands): four for C_max, five for C_sum."""
+    """The five stages of the shipped recipe for ``objective`` (the flags of the model card's
+    commands)."""
     s1 = Stage("layout1", ("--profile", "spec", "--teacher", "ls", "--teacher-time", "0.2",
                            "--instances", "300", "--epochs", "23.466", "--batch", "16",
                            "--val", "16", "--val-every", "40", "--threads", "1"),
@@ -76,10 +77,16 @@ def stages(objective: str) -> list[Stage]:
                init=(1, "best"))
     nd = "{objective}-nd.pt"
     s4 = Stage("settle", (*opt, "--imitation-time", "300", "--lr", "1e-4", *_TAIL),
-               init=(2, "last"), teacher_from=2, ships=None if objective == "csum" else nd)
-    if objective != "csum":
-        return [s1, s2, s3, s4]
+               init=(2, "last"), teacher_from=2)
     v3 = ["--features", "3", *_ND[2:]]
+    if objective != "csum":
+        s5 = Stage("lookahead", (*v3, "--teacher", "lookahead-nd", "--lookahead-width", "4",
+                                 "--lookahead-passes", "6", "--focus", "0.3", "--tickets",
+                                 "40,40,4,6", "--agents", CURRICULUM_AGENTS, "--instances",
+                                 "256", "--epochs", "40", "--imitation-time", "900", "--lr",
+                                 "2e-4", *_TAIL),
+                   init=(3, "best"), ships=nd)
+        return [s1, s2, s3, s4, s5]
     s5 = Stage("layout3", (*v3, "--teacher", "sample-nd", "--samples", "16", "--temperature",
                            "0.3", "--tickets", "40,40,40,4,6", "--agents", CURRICULUM_AGENTS,
                            "--instances", "512", "--epochs", "40", "--imitation-time", "900",

@@ -285,3 +285,28 @@ def test_eval_policy_report_is_rewritten_from_its_stored_results(tmp_path: Path)
     body = new.index("## Training distribution: 40 tickets, 8/8/3/2 agents, "
                      f"{json.loads((root / 'policy.json').read_text())['n']} instances")
     assert new[body:] == old[old.index(new[body]):]
+
+
+def test_eval_policy_compare_is_paired_and_moves_with_the_offset(tmp_path: Path):
+    """``--compare`` of a copy of the shipped checkpoint: no difference, the same margin over
+    the ``-nd`` rule for both; ``--offset`` gives other instances; ``--offset`` alone is one
+    line, exit 2."""
+    pytest.importorskip("torch")
+    import shutil
+
+    from matap.bench.studies import eval_policy
+    from matap.learned.inference import default_checkpoint
+
+    shutil.copy(default_checkpoint("cmax", nondelay=True), tmp_path / "cmax-nd.pt")
+    eval_policy.DECODING["nondelay"] = True
+    try:
+        a = eval_policy.compare(str(tmp_path), 2, ["cmax"])["cmax"]
+        b = eval_policy.compare(str(tmp_path), 2, ["cmax"], offset=700_000)["cmax"]
+    finally:
+        eval_policy.DECODING["nondelay"] = False
+    for r in (a, b):
+        assert r["diff"] == 0.0 and r["candidate"] == r["shipped"] and r["rule"] == "lpt-nd"
+        assert r["margin_shipped"] == r["margin_candidate"]
+        assert r["margin_shipped"] == pytest.approx(r["rule_change"] - r["shipped"])
+    assert b["offset"] == 700_000 and b["rule_change"] != a["rule_change"]
+    assert eval_policy.main(["--offset", "5"]) == 2

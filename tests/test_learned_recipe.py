@@ -21,12 +21,10 @@ def _flag(argv: list[str], name: str) -> str | None:
 @pytest.mark.parametrize("objective", ["csum", "cmax"])
 def test_the_shipped_stages_are_train_commands_chained(objective: str, tmp_path) -> None:
     plan = recipe.stages(objective)
-    names = ["layout1", "layout2", "opt", "settle"] + (["layout3"] if objective == "csum" else [])
+    names = ["layout1", "layout2", "opt", "settle",
+             "layout3" if objective == "csum" else "lookahead"]
     assert [s.name for s in plan] == names
-    ships = ["{objective}.pt", None, None, "{objective}-nd.pt"]
-    if objective == "csum":  # stage 5 gives csum-nd.pt
-        ships = ships[:3] + [None, "{objective}-nd.pt"]
-    assert [s.ships for s in plan] == ships
+    assert [s.ships for s in plan] == ["{objective}.pt", None, None, None, "{objective}-nd.pt"]
     parser = build_parser()
     argvs = [recipe.stage_argv(objective, tmp_path, i, plan, []) for i in range(len(plan))]
     for i, argv in enumerate(argvs):
@@ -46,28 +44,33 @@ def test_the_shipped_stages_are_train_commands_chained(objective: str, tmp_path)
     assert [_flag(a, "--lr") for a in argvs[1:4]] == ["1e-4", "3e-4", "1e-4"]
     assert plan[3].teacher_from == 2
     assert (_flag(argvs[1], "--tickets") is not None) == (objective == "csum")
+    assert _flag(argvs[4], "--init") == str(tmp_path / "4-settle" / "best.pt")
+    assert _flag(argvs[4], "--features") == "3"
+    assert plan[4].teacher_from is None  # its teacher starts from the stage-4 policy
     if objective == "csum":
-        assert _flag(argvs[4], "--init") == str(tmp_path / "4-settle" / "best.pt")
-        assert _flag(argvs[4], "--features") == "3" and _flag(argvs[4], "--samples") == "16"
-        assert plan[4].teacher_from is None  # samples its own start, the stage-4 policy
+        assert _flag(argvs[4], "--teacher") == "sample-nd" and _flag(argvs[4], "--samples") == "16"
+    else:
+        assert _flag(argvs[4], "--teacher") == "lookahead-nd"
     (tmp_path / "3-opt").mkdir()
     (tmp_path / "3-opt" / "last.pt").write_bytes(b"")
     assert "--resume" in recipe.stage_argv(objective, tmp_path, 2, plan, [])
 
 
-def test_the_layout3_stage_is_the_command_of_the_shipped_csum_file() -> None:
-    """Stage 5's flags are those recorded in the shipped ``csum-nd.pt`` (its command less the
-    run folder, the init and --no-progress)."""
+@pytest.mark.parametrize("objective", ["csum", "cmax"])
+def test_the_last_stage_is_the_command_of_the_shipped_nd_file(objective: str) -> None:
+    """Stage 5's flags are those recorded in the shipped ``<objective>-nd.pt`` (its command
+    less the run folder, the init and --no-progress)."""
     from matap.learned.inference import CHECKPOINT_DIR
 
-    ck = torch.load(CHECKPOINT_DIR / "csum-nd.pt", map_location="cpu", weights_only=False)
+    ck = torch.load(CHECKPOINT_DIR / f"{objective}-nd.pt", map_location="cpu",
+                    weights_only=False)
     cmd = list(ck["command"][2:])
     for flag in ("--out", "--init"):
         i = cmd.index(flag)
         del cmd[i : i + 2]
     cmd = [a for a in cmd if a != "--no-progress"]
-    st = recipe.stages("csum")[4]
-    assert cmd[:2] == ["--objective", "csum"]
+    st = recipe.stages(objective)[4]
+    assert cmd[:2] == ["--objective", objective]
     assert sorted(_pairs(cmd[2:])) == sorted(_pairs(list(st.flags)))
 
 

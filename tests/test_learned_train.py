@@ -439,3 +439,6 @@ def test_learning_curves_evaluates_a_nondelay_start_with_the_mask(tmp_path) -> N
     assert nd != pytest.approx(plain)  # the decodings differ here, so the test can tell
     assert init_change(cfg) == pytest.approx(nd)
     assert init_change({**cfg, "nondelay": False}) == pytest.approx(plain)
+    # --init-as: a run whose init file has been replaced since reads the file given instead
+    assert init_change({**cfg, "init": str(tmp_path / "gone.pt")}, str(path)) == \
+        pytest.approx(nd)

@@ -21,8 +21,12 @@ self-improvement 2,000,000+, validation 900,000+):
 
 ``--compare DIR`` instead compares the policy of ``DIR/<objective>.pt`` with the shipped one on
 the main set (paired: mean change against FCFS of each, the mean paired difference and its
-standard error) and, unless ``--no-gaps``, the mean gaps of both to the CP-SAT optimum on the
-``gaps`` preset (``--cpsat-time``); the shipping rule of ``learned/checkpoints/MODEL_CARD.md``.
+standard error; and the paired margin of each over the objective's ``-nd`` rule, ``lpt-nd``
+for C_max and ``spt-nd`` for C_sum, the best constructive method at 40 tickets) and, unless
+``--no-gaps``, the mean gaps of both to the CP-SAT optimum on the ``gaps`` preset
+(``--cpsat-time``); the shipping rule of ``learned/checkpoints/MODEL_CARD.md``. ``--offset K``
+moves the main set to seeds ``EVAL_SEED0 + K + i``: another fresh set (``K`` of 500,000 and
+more is used by nothing else), to confirm on instances a choice was not made on.
 
 Usage: ``python -m matap.bench.studies.eval_policy [--n 64] [--n-ls 16] [--n-gen 16]
 [--checkpoint-dir D]``; ``--report-from reports/policy.json`` rewrites the report from stored
@@ -34,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -133,20 +138,33 @@ def _ck(checkpoint_dir: str | None, obj: str):
     return str(nd if DECODING["nondelay"] and nd.is_file() else Path(checkpoint_dir) / f"{obj}.pt")
 
 
-def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None = None) -> dict:
-    """The policy of ``dir_`` against the shipped one, paired, on the main set; with
-    ``cpsat_time``, also both policies' mean gaps to the CP-SAT optimum on the ``gaps``
-    preset (the instances CP-SAT proves within that limit)."""
-    insts = _instances(n, 40, DEFAULT)
+#: the ``-nd`` rule of each objective, the best constructive method at paper size
+ND_RULE = {"cmax": "lpt-nd", "csum": "spt-nd"}
+
+
+def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None = None,
+            offset: int = 0) -> dict:
+    """The policy of ``dir_`` against the shipped one, paired, on the main set (seeds
+    ``EVAL_SEED0 + offset + i``), each with its paired margin over the objective's ``-nd``
+    rule; with ``cpsat_time``, also both policies' mean gaps to the CP-SAT optimum on the
+    ``gaps`` preset (the instances CP-SAT proves within that limit)."""
+    from matap.bench.studies.table1_compare import _mean_se as _paired
+
+    insts = _instances(n, 40, DEFAULT, offset=offset)
     out = {}
     for obj in objectives:
         f = _values("fcfs", insts, obj)[0]
+        r = _values(ND_RULE[obj], insts, obj)[0]
         a, _ = _policy(insts, obj, None, None)
         b, _ = _policy(insts, obj, None, _ck(dir_, obj))
-        d = 100 * (b / f - a / f)
+        diff, se = _paired(100 * (b / f - a / f))
+        m_a, se_a = _paired(100 * (r / f - a / f))
+        m_b, se_b = _paired(100 * (r / f - b / f))
         out[obj] = {"shipped": _change(a, f), "candidate": _change(b, f),
-                    "diff": float(d.mean()), "se": float(d.std(ddof=1) / np.sqrt(len(d))),
-                    "n": n}
+                    "diff": diff, "se": se, "n": n, "offset": offset,
+                    "rule": ND_RULE[obj], "rule_change": _change(r, f),
+                    "margin_shipped": m_a, "margin_shipped_se": se_a,
+                    "margin_candidate": m_b, "margin_candidate_se": se_b}
         print(obj, json.dumps(out[obj]), flush=True)
     if cpsat_time:
         small = _gaps_instances()
@@ -211,6 +229,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compare", default=None,
                     help="only compare DIR/<objective>.pt (with --decoding nondelay "
                          "<objective>-nd.pt where present) with the shipped checkpoints")
+    ap.add_argument("--offset", type=int, default=0,
+                    help="with --compare: the main set's seeds start at 5,000,000 + OFFSET")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
     ap.add_argument("--out", default=str(REPORT))
     ap.add_argument("--decoding", choices=("plain", "nondelay"), default="plain",
@@ -230,9 +250,12 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     DECODING["nondelay"] = args.decoding == "nondelay"
     objectives = args.objectives.split(",")
+    if args.offset and not args.compare:
+        print("--offset: only with --compare", file=sys.stderr)
+        return 2
     if args.compare:
         res = compare(args.compare, args.n, objectives,
-                      None if args.no_gaps else args.cpsat_time)
+                      None if args.no_gaps else args.cpsat_time, args.offset)
         if args.out != str(REPORT):  # the comparison goes to stdout; JSON only where asked
             Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
         return 0

@@ -8,7 +8,10 @@ curve of mean change against FCFS (greedy decoding on the run's validation insta
 is the ``best+ls`` teacher (best of every constructive method, polished by ``ls`` for
 ``--polish`` seconds; :func:`matap.learned.train.teacher_plan`), and the second panel shows
 ``validation change - best known change`` (points; 0 = as good as the best known plans). A
-fine-tuning run (``--init``) starts with its initial checkpoint's value at step 0.
+fine-tuning run (``--init``) starts with its initial checkpoint's value at step 0; where that
+file has been replaced since the run (a shipped checkpoint retrained), ``--init-as PATH=FILE``
+evaluates ``FILE`` (the old file, e.g. from ``git show REV:PATH``) for every run started from
+``PATH``.
 
 Usage: ``python -m matap.bench.studies.learning_curves out/train/csum_v2 out/train/cmax_v2 [--polish 0.3]``.
 """
@@ -18,6 +21,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -38,8 +42,9 @@ def best_known_change(cfg: dict, polish: float) -> float:
     return float(100 * np.mean(ch))
 
 
-def init_change(cfg: dict) -> float:
-    """Validation change (%) of the checkpoint a fine-tuning run started from."""
+def init_change(cfg: dict, init: str | None = None) -> float:
+    """Validation change (%) of the checkpoint a fine-tuning run started from (``init``: the
+    file to read in place of ``cfg["init"]``)."""
     from matap.learned.train import (
         VAL_SEED0,
         evaluate_policy,
@@ -52,7 +57,7 @@ def init_change(cfg: dict) -> float:
     t, a = shapes(cfg["tickets"], cfg["agents"])[0]
     insts = make_instances([VAL_SEED0 + i for i in range(cfg["val"])], t, a,
                            cfg.get("profile", "paper"))
-    model, _ = load_model(cfg["init"])
+    model, _ = load_model(init or cfg["init"])
     f = np.array([fcfs_value(i, cfg["objective"]) for i in insts])
     # the run's own decoding (a non-delay run validates with the non-delay mask)
     return evaluate_policy(model, insts, cfg["objective"], f, nondelay=cfg.get("nondelay", False))
@@ -65,7 +70,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--polish", type=float, default=0.3)
     ap.add_argument("--out", default=str(OUT))
+    ap.add_argument("--init-as", action="append", default=[], metavar="PATH=FILE",
+                    help="step 0 of a run started from PATH evaluates FILE (PATH replaced since)")
     args = ap.parse_args(argv)
+    init_as = {}
+    for item in args.init_as:
+        path, sep, file = item.partition("=")
+        if not sep or not path or not Path(file).is_file():
+            print(f"--init-as {item}: expected PATH=FILE with FILE an existing checkpoint",
+                  file=sys.stderr)
+            return 2
+        init_as[path] = file
     import matplotlib
 
     matplotlib.use("Agg")
@@ -81,11 +96,12 @@ def main(argv: list[str] | None = None) -> int:
         val = [float(r["val_change_pct"]) for r in rows]
         best = best_known_change(cfg, args.polish)
         if cfg.get("init"):  # a fine-tuning run: its starting weights are step 0
-            steps, val = [0, *steps], [init_change(cfg), *val]
+            steps, val = [0, *steps], [init_change(cfg, init_as.get(cfg["init"])), *val]
             rows = [{"time_s": 0.0}, *rows]
         res["runs"][d.name] = {"objective": cfg["objective"], "steps": steps, "val": val,
                                "best_known": best, "time_s": [float(r["time_s"]) for r in rows],
-                               "init": cfg.get("init", "")}
+                               "init": cfg.get("init", ""),
+                               "init_read": init_as.get(cfg.get("init", ""), cfg.get("init", ""))}
         print(d.name, best, list(zip(steps, val, strict=True)), flush=True)
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for name, r in res["runs"].items():

@@ -9,11 +9,16 @@ and the shipped ``policy`` (non-delay decoding; ``policy-nd`` before session 9; 
 installed). Gap = 100 (value - optimum) / optimum, mean over the proven instances.
 
 Usage: ``python -m matap.bench.studies.nondelay_optimum [--cpsat-time 30] [--count 4]``.
+Besides the report it writes its results as JSON (``reports/nondelay-optimum.json``, with the
+command and the machine). ``--policy-from JSON`` re-solves only the policy column from those
+results (after a new checkpoint ships; seconds instead of CP-SAT's minutes) and rewrites the
+report, whose header then names both commands.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import time
 from pathlib import Path
@@ -24,19 +29,14 @@ REPORT = ROOT / "reports" / "nondelay-optimum.md"
 
 def run(count: int, cpsat_time: float, node_limit: int, sizes: list[int]) -> dict:
     from matap import methods
-    from matap.bench.presets import gaps_set
     from matap.heuristics.nd_search import best_nondelay
-    from matap.instance import Instance
 
-    insts = []
-    for tickets in sizes:  # the gaps preset's sets (the same seeds) for 2-6 tickets
-        s = gaps_set(tickets, count)
-        insts += [Instance.load(p) for p in s.generate(ROOT / "out" / "instances")]
+    insts = _instances(count, sizes)
     try:
         from matap.learned.inference import solve_many
     except ImportError:  # pragma: no cover - torch missing
         solve_many = None
-    out: dict = {"n": len(insts), "objectives": {}}
+    out: dict = {"n": len(insts), "count": count, "sizes": list(sizes), "objectives": {}}
     for obj in ("csum", "cmax"):
         rows = []
         pol = ([r.value for r in solve_many(insts, obj, nondelay=True)]
@@ -56,11 +56,39 @@ def run(count: int, cpsat_time: float, node_limit: int, sizes: list[int]) -> dic
     return out
 
 
-def write_report(res: dict, path: Path, command: str) -> None:
+def _instances(count: int, sizes: list[int]) -> list:
+    """The instances of the study: the ``gaps`` preset's sets (the same seeds) of ``sizes``."""
+    from matap.bench.presets import gaps_set
+    from matap.instance import Instance
+
+    insts = []
+    for tickets in sizes:
+        s = gaps_set(tickets, count)
+        insts += [Instance.load(p) for p in s.generate(ROOT / "out" / "instances")]
+    return insts
+
+
+def resolve_policy(res: dict) -> dict:
+    """``res`` (the study's results) with the policy column solved again by the shipped
+    checkpoints (non-delay decoding, batched); every other column is kept."""
+    from matap.learned.inference import solve_many
+
+    insts = {i.name: i for i in _instances(res["count"], res["sizes"])}
+    for obj, rows in res["objectives"].items():
+        missing = [r["instance"] for r in rows if r["instance"] not in insts]
+        if missing:
+            raise SystemExit(f"--policy-from: instance {missing[0]} is not in the study's sets")
+        vals = solve_many([insts[r["instance"]] for r in rows], obj, nondelay=True)
+        for r, v in zip(rows, vals, strict=True):
+            r["policy"] = v.value
+    return res
+
+
+def write_report(res: dict, path: Path, command: str, machine: str | None = None) -> None:
     from matap.bench.header import machine_line, report_header
 
     L = [*report_header("The best non-delay plan against the proven optimum", command,
-                        machine=machine_line(),
+                        machine=machine or machine_line(),
                         note="Protocol: the module's docstring (`matap.bench.studies."
                              "nondelay_optimum`).")]
     L += ["| objective | instances | proven | best non-delay plan: mean gap % | max gap % | "
@@ -105,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="2,3,4,5,6",
                     help="tickets per set (default: the gaps preset's 2-6)")
     ap.add_argument("--out", default=str(REPORT))
+    ap.add_argument("--policy-from", default=None, metavar="JSON",
+                    help="re-solve only the policy column of these stored results")
     args = ap.parse_args(argv)
     try:
         import torch
@@ -112,9 +142,25 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(1)
     except ImportError:  # pragma: no cover
         pass
-    res = run(args.count, args.cpsat_time, args.node_limit,
-              [int(x) for x in args.sizes.split(",")])
-    write_report(res, Path(args.out), study_command("matap.bench.studies.nondelay_optimum", argv))
+    from matap.bench.header import machine_line
+
+    command = study_command("matap.bench.studies.nondelay_optimum", argv)
+    out = Path(args.out)
+    if args.policy_from:
+        src = Path(args.policy_from)
+        try:
+            res = json.loads(src.read_text())
+        except (OSError, ValueError) as e:
+            raise SystemExit(f"--policy-from {src}: {e}") from None
+        res = resolve_policy(res)
+        res["policy_command"] = command
+        command = f"{res['command']}\n{command}"
+    else:
+        res = run(args.count, args.cpsat_time, args.node_limit,
+                  [int(x) for x in args.sizes.split(",")])
+        res["command"], res["machine"] = command, machine_line()
+    write_report(res, out, command, res.get("machine"))
+    out.with_suffix(".json").write_text(json.dumps(res, indent=1) + "\n")
     return 0
 
 
