@@ -39,3 +39,11 @@ def test_seed_values_are_the_policy_methods_and_best_of_k_is_monotone(tmp_path) 
     greedy_seeds.write_report(res, out, ["--n", "3"])
     text = out.read_text()
     assert "python -m matap.bench.studies.greedy_seeds --n 3" in text and "## cmax" in text
+
+
+def test_bad_sizes_are_one_line_exit_2(capsys) -> None:
+    from matap.bench.studies import greedy_seeds
+
+    assert greedy_seeds.main(["--seeds", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--seeds" in err and err.count("\n") == 1

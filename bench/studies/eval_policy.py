@@ -148,7 +148,7 @@ def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None =
     ``EVAL_SEED0 + offset + i``), each with its paired margin over the objective's ``-nd``
     rule; with ``cpsat_time``, also both policies' mean gaps to the CP-SAT optimum on the
     ``gaps`` preset (the instances CP-SAT proves within that limit)."""
-    from matap.bench.studies.table1_compare import _mean_se as _paired
+    from matap.bench.studies.table1_compare import _mean_se
 
     insts = _instances(n, 40, DEFAULT, offset=offset)
     out = {}
@@ -157,9 +157,9 @@ def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None =
         r = _values(ND_RULE[obj], insts, obj)[0]
         a, _ = _policy(insts, obj, None, None)
         b, _ = _policy(insts, obj, None, _ck(dir_, obj))
-        diff, se = _paired(100 * (b / f - a / f))
-        m_a, se_a = _paired(100 * (r / f - a / f))
-        m_b, se_b = _paired(100 * (r / f - b / f))
+        diff, se = _mean_se(100 * (b / f - a / f))
+        m_a, se_a = _mean_se(100 * (r / f - a / f))
+        m_b, se_b = _mean_se(100 * (r / f - b / f))
         out[obj] = {"shipped": _change(a, f), "candidate": _change(b, f),
                     "diff": diff, "se": se, "n": n, "offset": offset,
                     "rule": ND_RULE[obj], "rule_change": _change(r, f),

@@ -118,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(REPORT))
     args = ap.parse_args(argv)
     if args.n < 1 or args.seeds < 1 or args.tickets < 1:
-        raise SystemExit("--n, --seeds and --tickets must be >= 1")
+        print("--n, --seeds and --tickets must be >= 1", file=sys.stderr)
+        return 2
     import torch
 
     torch.set_num_threads(1)
