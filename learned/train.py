@@ -39,6 +39,17 @@ Phase 2, self-improvement (paper section 4.3): each round draws fresh instances 
 keeps the best, optionally polishes it with ``ls`` (``--polish-time``), adds the result to a
 buffer of recent solutions and takes ``--round-steps`` imitation steps on the buffer.
 
+Phase 3, policy gradient (``--pg-steps``; POMO-style REINFORCE with a shared baseline): step k
+draws ``--pg-instances`` fresh instances (seeds ``PG_SEED0 + ...``, the curriculum's shape
+``k mod len``, one shape per step), samples ``--pg-samples`` plans of each at
+``--temperature`` (non-delay with ``--nondelay``), and weighs each sample's log-likelihood by
+its advantage, (mean - value) / std over the samples of its instance (:func:`pg_advantage`):
+better than the instance's mean pushes up, worse pushes down. The log-likelihood of a sample is
+estimated as in imitation, on ``--pg-windows`` windows of ``reencode`` steps at random depths
+of its own construction order (:func:`imitation_loss` with ``row_weight``). The learning rate
+is held (no decay) in this phase. ``--instances 0`` skips imitation (a pure fine-tune of
+``--init``).
+
 Validation: greedy decoding on ``--val`` instances (seeds ``VAL_SEED0 + i``), mean change of
 the objective against FCFS (%). Checkpoints hold the configuration, the weights, the optimiser
 and scheduler states, the step counters, the RNG states and the exact command; ``--resume``
@@ -71,6 +82,10 @@ from .rollout import construct, nondelay_set
 TRAIN_SEED0 = 1_000_000
 SELF_SEED0 = 2_000_000
 VAL_SEED0 = 900_000
+#: phase 3 (policy gradient): step k draws the instances PG_SEED0 + k * pg_instances + i
+PG_SEED0 = 3_100_000
+#: phase 3: its replay generator starts at PG_GEN_SEED + 7919 * seed + the step it starts at
+PG_GEN_SEED = 13
 TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd",
             "lookahead-nd")
 #: the teachers that need the ``--init`` policy
@@ -126,6 +141,10 @@ class TrainConfig:
     lookahead_passes: int = 6  # lookahead-nd: improving passes at most
     focus: float = 0.0  # probability that a row's depth is one of its plan's focus steps
     focus_weight: float = 1.0  # weight of a focus step in the imitation loss (the others: 1)
+    pg_steps: int = 0  # phase 3, policy gradient: steps (0: none)
+    pg_instances: int = 16  # fresh instances per policy-gradient step
+    pg_samples: int = 8  # samples per instance (their mean is the instance's baseline)
+    pg_windows: int = 3  # decoding windows per sample and step (imitation_loss calls)
 
 
 # ---------------------------------------------------------------------------------- teachers
@@ -359,7 +378,8 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
                    gen: torch.Generator, reencode: int, device: str = "cpu",
                    nondelay: bool = False, follow: list | None = None,
                    focus: list | None = None, focus_p: float = 0.0,
-                   focus_weight: float = 1.0) -> tuple[torch.Tensor, dict]:
+                   focus_weight: float = 1.0, row_weight: torch.Tensor | None = None,
+                   temperature: float = 1.0) -> tuple[torch.Tensor, dict]:
     """Loss of one batch (module docstring); returns (loss, stats). ``nondelay``: the replay
     and the targets keep to the non-delay set and the task distribution is the one non-delay
     decoding samples from (:func:`matap.learned.rollout.nondelay_set`); rows whose plan leaves
@@ -376,7 +396,12 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     weight of a decoded step that is one of its row's focus steps (the others weigh 1; the loss
     is the weighted mean), so that the few decisions a lookahead changed are not drowned by the
     many it kept. Stats: ``samples`` (decoded steps), ``task_acc`` (the network's argmax is a
-    target) and ``focus_steps`` (decoded steps that are focus steps)."""
+    target) and ``focus_steps`` (decoded steps that are focus steps).
+
+    ``row_weight`` (B,) (any sign; policy gradient): each row's decoded steps are multiplied by
+    it, the mean still divides by the number of decoded steps (the unweighted count); None: 1.
+    ``temperature``: the task distribution is softmax(logits / temperature) (the one sampled
+    at that temperature)."""
     env = BatchedEnv(instances, safe=True, device=device)
     tgt = PlanTargets(env, plans)
     order = follow_order(env, follow)
@@ -438,7 +463,7 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
             tl = tl.masked_fill(~nd, MASKED)
         cons = first_in_order(env, cons, order)
         live = live & cons.any(1)
-        logp = torch.log_softmax(tl, dim=1)
+        logp = torch.log_softmax(tl / temperature if temperature != 1.0 else tl, dim=1)
         lt = -torch.logsumexp(logp.masked_fill(~cons, -1e9), dim=1)
         hits += int((cons[env.rows, tl.argmax(1)] & live).sum())
         w = live.float()
@@ -455,7 +480,8 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
         else:
             lp = agent_log_probs(model.agent_logits(ha, ht, obs, t), cm)  # (B, S, A)
             la = -(torch.gather(lp, 2, ta.clamp(min=0)[:, :, None]).squeeze(2) * use).sum(1)
-        total = total + ((lt + la) * w).sum()
+        rw = w if row_weight is None else w * row_weight
+        total = total + ((lt + la) * rw).sum()
         wsum += float(w.sum())
         n += int(live.sum())
         with torch.no_grad():
@@ -463,6 +489,14 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
             tgt.advance(t, live)
     loss = total / wsum if wsum > 0 else total
     return loss, {"samples": n, "task_acc": hits / max(n, 1), "focus_steps": f_n}
+
+
+def pg_advantage(values: torch.Tensor) -> torch.Tensor:
+    """(N, K) objective values (lower is better) of K samples of N instances -> (N, K)
+    advantages (mean - value) / (std + 0.001 mean) per instance: positive for a sample better
+    than its instance's mean; a scale-free weight (an instance whose samples all tie gets 0)."""
+    m = values.mean(1, keepdim=True)
+    return (m - values) / (values.std(1, keepdim=True) + 1e-3 * m)
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -637,7 +671,16 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         random.setstate(ck["rng"]["python"])
         log(f"resumed from {ckpt} at step {state['step']}, round {state['round']}")
     elif cfg.init:
-        init_model, _ = load_model(cfg.init, dev)
+        from matap.errors import MatapInputError
+
+        try:
+            init_model, _ = load_model(cfg.init, dev)
+        except MatapInputError:
+            raise
+        except Exception as e:  # noqa: BLE001 - an unreadable file is the user's input
+            msg = " ".join(str(e).split())[:200]
+            raise MatapInputError(f"--init: not a policy checkpoint {str(cfg.init)!r} "
+                                  f"({type(e).__name__}: {msg})") from None
         a, b = init_model.cfg.to_dict(), mcfg.to_dict()
         if {**a, "features": b["features"], "agents": b["agents"]} != b \
                 or a["features"] > b["features"]:
@@ -698,8 +741,9 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
                 f.flush()
         state["teacher_s"] = state.get("teacher_s", 0.0) + time.perf_counter() - t0
     data = [done[s] for s in seeds]
-    tchg = 100 * np.mean([d["value"] / d["fcfs"] - 1 for d in data])
-    log(f"teacher {cfg.teacher}: mean change vs FCFS {tchg:.2f}% on {len(data)} instances")
+    if data:
+        tchg = 100 * np.mean([d["value"] / d["fcfs"] - 1 for d in data])
+        log(f"teacher {cfg.teacher}: mean change vs FCFS {tchg:.2f}% on {len(data)} instances")
     inst_cache: dict[int, Instance] = {}
 
     def inst_of(seed: int) -> Instance:
@@ -729,6 +773,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         state["time_s"] = time.perf_counter() - t_start
         val = None
         due = (state["step"] % cfg.val_every == 0 if phase == "imitation"
+               else state.get("pg_step", 0) % cfg.val_every == 0 if phase == "pg"
                else state["round"] % cfg.val_every_rounds == 0)
         if cfg.val and (force_val or due):
             val = evaluate_policy(model, val_insts, cfg.objective, val_fcfs,
@@ -824,6 +869,44 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         bar.update(1)
         bar.set_postfix(loss=f"{loss:.3f}", polish=f"{np.mean(gains):.2f}%")
         validate_and_save("self", loss, acc, force_val=state["round"] == cfg.self_rounds)
+    bar.close()
+
+    # ---- phase 3: policy gradient
+    pg_shapes = shapes(cfg.tickets, cfg.agents)
+    gen_pg = torch.Generator(device=dev).manual_seed(
+        PG_GEN_SEED + 7919 * cfg.seed + state.get("pg_step", 0))
+    bar = tqdm(total=cfg.pg_steps, initial=min(state.get("pg_step", 0), cfg.pg_steps),
+               desc="policy gradient", disable=not progress)
+    N, K, W = cfg.pg_instances, cfg.pg_samples, cfg.pg_windows
+    while state.get("pg_step", 0) < cfg.pg_steps:
+        k = state.get("pg_step", 0)
+        tk, ag = pg_shapes[k % len(pg_shapes)]
+        insts = make_instances([PG_SEED0 + k * N + i for i in range(N)], tk, ag, cfg.profile)
+        model.eval()
+        env = construct(model, insts, repeat=K, greedy=False, nondelay=cfg.nondelay,
+                        temperature=cfg.temperature, seed=cfg.seed * 1_000_003 + k)
+        adv = pg_advantage(env.objective(cfg.objective).view(N, K).double())
+        plans = env.plans()
+        orders = [[t for t, _ in env.actions(b)] for b in range(env.B)]
+        rows = [x for x in insts for _ in range(K)]
+        model.train()
+        opt.zero_grad()
+        tot, acc = 0.0, 0.0
+        for _ in range(W):
+            loss, st = imitation_loss(model, rows, plans, gen_pg, mcfg.reencode, dev,
+                                      nondelay=cfg.nondelay, follow=orders,
+                                      row_weight=adv.view(-1).float(),
+                                      temperature=cfg.temperature)
+            (loss / W).backward()
+            tot += float(loss.detach()) / W
+            acc += st["task_acc"] / W
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        state["step"] += 1
+        state["pg_step"] = k + 1
+        bar.update(1)
+        bar.set_postfix(loss=f"{tot:.3f}")
+        validate_and_save("pg", tot, acc, force_val=state["pg_step"] == cfg.pg_steps)
     bar.close()
     state["time_s"] = time.perf_counter() - t_start
     save_checkpoint(ckpt, model, cfg, state, opt, sched, command)

@@ -75,6 +75,15 @@ def add_arguments(p) -> None:
     p.add_argument("--polish-time", type=float, default=0.0,
                    help="seconds of ls on each round's best sample (0: none)")
     p.add_argument("--round-steps", type=int, default=2)
+    p.add_argument("--pg-steps", type=int, default=0,
+                   help="phase 3, policy gradient (REINFORCE, the mean of each instance's "
+                        "samples as its baseline): steps (0: none)")
+    p.add_argument("--pg-instances", type=int, default=16,
+                   help="policy gradient: fresh instances per step")
+    p.add_argument("--pg-samples", type=int, default=8,
+                   help="policy gradient: samples per instance (at --temperature)")
+    p.add_argument("--pg-windows", type=int, default=3,
+                   help="policy gradient: decoding windows per sample and step")
     p.add_argument("--val", type=int, default=16, help="validation instances")
     p.add_argument("--val-every", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
@@ -152,10 +161,21 @@ def run(args) -> int:
     positive_float("--lr", args.lr)
     positive_float("--temperature", args.temperature)
     positive_float("--epochs", args.epochs)
-    for name in ("instances", "batch", "samples", "self_instances"):
+    for name in ("batch", "samples", "self_instances", "pg_instances", "pg_windows"):
         if getattr(args, name) < 1:
             flag = "--" + name.replace("_", "-")
             raise MatapInputError(f"{flag}: must be >= 1, got {getattr(args, name)}")
+    if args.pg_samples < 2:
+        raise MatapInputError(f"--pg-samples: must be >= 2 (the baseline is their mean), "
+                              f"got {args.pg_samples}")
+    nonneg_int("--pg-steps", args.pg_steps)
+    nonneg_int("--instances", args.instances)
+    if args.instances == 0 and args.pg_steps == 0 and args.self_rounds == 0:
+        raise MatapInputError("--instances: 0 (no imitation) needs --pg-steps or --self-rounds "
+                              "(else nothing trains)")
+    if args.instances == 0 and not args.init:
+        raise MatapInputError("--instances: 0 (no imitation) needs --init CKPT (the policy to "
+                              "fine-tune)")
     nonneg_int("--self-rounds", args.self_rounds)
     nonneg_int("--lookahead-width", args.lookahead_width)
     nonneg_int("--lookahead-passes", args.lookahead_passes)
@@ -184,6 +204,8 @@ def run(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise MatapInputError(f"--out: {args.out} is a file (train writes a run folder)")
+    if args.init and not Path(args.init).is_file():
+        raise MatapInputError(f"--init: no such file {args.init!r}")
     if args.resume and not (out / "last.pt").exists():
         raise MatapInputError(f"--resume: nothing to resume in {args.out} (no last.pt)")
 
@@ -237,7 +259,8 @@ def run(args) -> int:
         val_every=args.val_every, seed=args.seed, threads=args.threads, device=device,
         init=args.init, nondelay=args.nondelay, follow=args.follow,
         lookahead_width=args.lookahead_width, lookahead_passes=args.lookahead_passes,
-        focus=args.focus, focus_weight=args.focus_weight,
+        focus=args.focus, focus_weight=args.focus_weight, pg_steps=args.pg_steps,
+        pg_instances=args.pg_instances, pg_samples=args.pg_samples, pg_windows=args.pg_windows,
     )
     command = getattr(args, "stage_command", None) or (
         ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py"))
