@@ -400,8 +400,8 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
 
     ``row_weight`` (B,) (any sign; policy gradient): each row's decoded steps are multiplied by
     it, the mean still divides by the number of decoded steps (the unweighted count); None: 1.
-    ``temperature``: the task distribution is softmax(logits / temperature) (the one sampled
-    at that temperature)."""
+    ``temperature``: the task and agent distributions are softmax(logits / temperature) (the
+    ones :func:`matap.learned.rollout.construct` samples from at that temperature)."""
     env = BatchedEnv(instances, safe=True, device=device)
     tgt = PlanTargets(env, plans)
     order = follow_order(env, follow)
@@ -478,7 +478,8 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
         if model.cfg.agents == "join":  # the agents come from the rule: no agent loss
             la = torch.zeros((), device=env.device)
         else:
-            lp = agent_log_probs(model.agent_logits(ha, ht, obs, t), cm)  # (B, S, A)
+            al = model.agent_logits(ha, ht, obs, t)
+            lp = agent_log_probs(al / temperature if temperature != 1.0 else al, cm)  # (B,S,A)
             la = -(torch.gather(lp, 2, ta.clamp(min=0)[:, :, None]).squeeze(2) * use).sum(1)
         rw = w if row_weight is None else w * row_weight
         total = total + ((lt + la) * rw).sum()
