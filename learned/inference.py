@@ -62,14 +62,7 @@ def get_model(checkpoint: str | Path | None, objective: str, device: str = "cpu"
     if key not in _MODELS:
         if not path.is_file():
             raise MatapInputError(f"checkpoint: no such file {str(path)!r}")
-        try:
-            model, ck = load_model(path, device)
-        except MatapInputError:
-            raise
-        except Exception as e:  # noqa: BLE001 - any unreadable file is a user error here
-            msg = " ".join(str(e).split())[:200]
-            raise MatapInputError(f"checkpoint: not a policy checkpoint {str(path)!r} "
-                                  f"({type(e).__name__}: {msg})") from None
+        model, ck = load_model(path, device)  # unreadable: MatapInputError, one line
         model.objective = ck.get("objective")
         _MODELS[key] = model
     model = _MODELS[key]

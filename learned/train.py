@@ -583,26 +583,40 @@ def checkpoint_layout(ck: dict) -> str:
     return "unknown (legacy) " + " ".join(f"{k}={v}" for k, v in widths.items())
 
 
-def load_model(path: str | Path, device: str = "cpu") -> tuple[PolicyNet, dict]:
+def load_model(path: str | Path, device: str = "cpu",
+               name: str = "checkpoint") -> tuple[PolicyNet, dict]:
     """The network of a checkpoint (eval mode) and the checkpoint dict.
 
     Raises
     ------
     matap.errors.MatapInputError
-        The checkpoint was trained on another feature layout than this version's.
+        The file cannot be read as a policy checkpoint, or the checkpoint was trained on
+        another feature layout than this version's; the one-line message starts with
+        ``name`` (the flag or role of the file, e.g. ``--init``).
     """
     from matap.errors import MatapInputError
 
-    ck = torch.load(path, map_location=device, weights_only=False)
-    S = int(ck["model_config"].get("n_skills", 4))
-    version = ck["model_config"].get("features", 1)
-    layout = checkpoint_layout(ck)
+    def unreadable(e: Exception) -> MatapInputError:
+        msg = " ".join(str(e).split())[:200]
+        return MatapInputError(f"{name}: not a policy checkpoint {str(path)!r} "
+                               f"({type(e).__name__}: {msg})")
+
+    try:
+        ck = torch.load(path, map_location=device, weights_only=False)
+        S = int(ck["model_config"].get("n_skills", 4))
+        version = ck["model_config"].get("features", 1)
+        layout = checkpoint_layout(ck)
+    except Exception as e:  # noqa: BLE001 - any unreadable file is the caller's input
+        raise unreadable(e) from None
     if version not in FEATURE_VERSIONS or layout != feature_layout(S, version):
         known = ", ".join(repr(feature_layout(S, v)) for v in FEATURE_VERSIONS)
-        raise MatapInputError(f"checkpoint: {str(path)!r} was trained on feature layout "
+        raise MatapInputError(f"{name}: {str(path)!r} was trained on feature layout "
                               f"{layout!r}, this version uses {known}")
-    model = PolicyNet(ModelConfig(**ck["model_config"])).to(device)
-    model.load_state_dict(ck["state_dict"])
+    try:
+        model = PolicyNet(ModelConfig(**ck["model_config"])).to(device)
+        model.load_state_dict(ck["state_dict"])
+    except Exception as e:  # noqa: BLE001
+        raise unreadable(e) from None
     model.eval()
     return model, ck
 
@@ -672,16 +686,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         random.setstate(ck["rng"]["python"])
         log(f"resumed from {ckpt} at step {state['step']}, round {state['round']}")
     elif cfg.init:
-        from matap.errors import MatapInputError
-
-        try:
-            init_model, _ = load_model(cfg.init, dev)
-        except MatapInputError:
-            raise
-        except Exception as e:  # noqa: BLE001 - an unreadable file is the user's input
-            msg = " ".join(str(e).split())[:200]
-            raise MatapInputError(f"--init: not a policy checkpoint {str(cfg.init)!r} "
-                                  f"({type(e).__name__}: {msg})") from None
+        init_model, _ = load_model(cfg.init, dev, name="--init")
         a, b = init_model.cfg.to_dict(), mcfg.to_dict()
         if {**a, "features": b["features"], "agents": b["agents"]} != b \
                 or a["features"] > b["features"]:
