@@ -310,3 +310,34 @@ def test_eval_policy_compare_is_paired_and_moves_with_the_offset(tmp_path: Path)
         assert r["margin_shipped"] == pytest.approx(r["rule_change"] - r["shipped"])
     assert b["offset"] == 700_000 and b["rule_change"] != a["rule_change"]
     assert eval_policy.main(["--offset", "5"]) == 2
+
+
+def test_eval_policy_compare_on_another_row(tmp_path: Path, capsys):
+    """``--compare --tickets / --agents``: the set is of that shape (the instances' agent and
+    ticket counts), still paired; bad values and either flag without ``--compare`` are one
+    line, exit 2."""
+    pytest.importorskip("torch")
+    import shutil
+
+    from matap.bench.studies import eval_policy
+    from matap.learned.inference import default_checkpoint
+
+    shutil.copy(default_checkpoint("cmax", nondelay=True), tmp_path / "cmax-nd.pt")
+    eval_policy.DECODING["nondelay"] = True
+    try:
+        r = eval_policy.compare(str(tmp_path), 2, ["cmax"], tickets=6,
+                                agents={"DR": 2, "HW": 3, "WR": 1, "WS": 1})["cmax"]
+    finally:
+        eval_policy.DECODING["nondelay"] = False
+    assert r["diff"] == 0.0 and r["tickets"] == 6 and r["agents"]["HW"] == 3
+    insts = eval_policy._instances(2, 6, {"DR": 2, "HW": 3, "WR": 1, "WS": 1})
+    hw = insts[0].skills.index("HW")
+    assert int((insts[0].agent_skill == hw).sum()) == 3
+    for argv in (["--tickets", "20"], ["--agents", "DR=4"],
+                 ["--compare", str(tmp_path), "--agents", "XX=4"],
+                 ["--compare", str(tmp_path), "--agents", "DR=0"],
+                 ["--compare", str(tmp_path), "--tickets", "0"]):
+        capsys.readouterr()
+        assert eval_policy.main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and ("--tickets" in err or "--agents" in err), err

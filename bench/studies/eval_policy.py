@@ -26,7 +26,9 @@ for C_max and ``spt-nd`` for C_sum, the best constructive method at 40 tickets) 
 ``--no-gaps``, the mean gaps of both to the CP-SAT optimum on the ``gaps`` preset
 (``--cpsat-time``); the shipping rule of ``learned/checkpoints/MODEL_CARD.md``. ``--offset K``
 moves the main set to seeds ``EVAL_SEED0 + K + i``: another fresh set (``K`` of 500,000 and
-more is used by nothing else), to confirm on instances a choice was not made on.
+more is used by nothing else), to confirm on instances a choice was not made on; ``--tickets
+T`` and ``--agents DR=..,HW=..,WR=..,WS=..`` move it to another row of Table 1 (40 tickets on
+8/8/3/2 by default), to check that a candidate chosen at paper size keeps the other rows.
 
 Usage: ``python -m matap.bench.studies.eval_policy [--n 64] [--n-ls 16] [--n-gen 16]
 [--checkpoint-dir D]``; ``--report-from reports/policy.json`` rewrites the report from stored
@@ -143,14 +145,16 @@ ND_RULE = {"cmax": "lpt-nd", "csum": "spt-nd"}
 
 
 def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None = None,
-            offset: int = 0) -> dict:
+            offset: int = 0, tickets: int = 40, agents: dict | None = None) -> dict:
     """The policy of ``dir_`` against the shipped one, paired, on the main set (seeds
-    ``EVAL_SEED0 + offset + i``), each with its paired margin over the objective's ``-nd``
-    rule; with ``cpsat_time``, also both policies' mean gaps to the CP-SAT optimum on the
-    ``gaps`` preset (the instances CP-SAT proves within that limit)."""
+    ``EVAL_SEED0 + offset + i``; ``tickets`` tickets on ``agents``, default 40 on 8/8/3/2),
+    each with its paired margin over the objective's ``-nd`` rule; with ``cpsat_time``, also
+    both policies' mean gaps to the CP-SAT optimum on the ``gaps`` preset (the instances CP-SAT
+    proves within that limit)."""
     from matap.bench.studies.table1_compare import _mean_se
 
-    insts = _instances(n, 40, DEFAULT, offset=offset)
+    agents = dict(DEFAULT if agents is None else agents)
+    insts = _instances(n, tickets, agents, offset=offset)
     out = {}
     for obj in objectives:
         f = _values("fcfs", insts, obj)[0]
@@ -162,6 +166,7 @@ def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None =
         m_b, se_b = _mean_se(100 * (r / f - b / f))
         out[obj] = {"shipped": _change(a, f), "candidate": _change(b, f),
                     "diff": diff, "se": se, "n": n, "offset": offset,
+                    "tickets": tickets, "agents": agents,
                     "rule": ND_RULE[obj], "rule_change": _change(r, f),
                     "margin_shipped": m_a, "margin_shipped_se": se_a,
                     "margin_candidate": m_b, "margin_candidate_se": se_b}
@@ -231,6 +236,10 @@ def main(argv: list[str] | None = None) -> int:
                          "<objective>-nd.pt where present) with the shipped checkpoints")
     ap.add_argument("--offset", type=int, default=0,
                     help="with --compare: the main set's seeds start at 5,000,000 + OFFSET")
+    ap.add_argument("--tickets", type=int, default=None,
+                    help="with --compare: tickets per instance of the main set (default 40)")
+    ap.add_argument("--agents", default=None, metavar="DR=8,HW=8,WR=3,WS=2",
+                    help="with --compare: the main set's agents (default 8/8/3/2)")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
     ap.add_argument("--out", default=str(REPORT))
     ap.add_argument("--decoding", choices=("plain", "nondelay"), default="plain",
@@ -250,12 +259,26 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     DECODING["nondelay"] = args.decoding == "nondelay"
     objectives = args.objectives.split(",")
-    if args.offset and not args.compare:
-        print("--offset: only with --compare", file=sys.stderr)
-        return 2
+    for flag, val in (("--offset", args.offset), ("--tickets", args.tickets),
+                      ("--agents", args.agents)):
+        if val and not args.compare:
+            print(f"{flag}: only with --compare", file=sys.stderr)
+            return 2
     if args.compare:
+        from matap.commands._dcflags import parse_agents
+        from matap.errors import MatapInputError
+
+        try:
+            agents = parse_agents(args.agents)
+        except MatapInputError as e:
+            print(e, file=sys.stderr)
+            return 2
+        if args.tickets is not None and args.tickets < 1:
+            print(f"--tickets: must be >= 1, got {args.tickets}", file=sys.stderr)
+            return 2
         res = compare(args.compare, args.n, objectives,
-                      None if args.no_gaps else args.cpsat_time, args.offset)
+                      None if args.no_gaps else args.cpsat_time, args.offset,
+                      args.tickets or 40, agents)
         if args.out != str(REPORT):  # the comparison goes to stdout; JSON only where asked
             Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
         return 0
