@@ -46,8 +46,10 @@ draws ``--pg-instances`` fresh instances (seeds ``PG_SEED0 + ...``, the curricul
 its advantage, (mean - value) / std over the samples of its instance (:func:`pg_advantage`):
 better than the instance's mean pushes up, worse pushes down. The log-likelihood of a sample is
 estimated as in imitation, on ``--pg-windows`` windows of ``reencode`` steps at random depths
-of its own construction order (:func:`imitation_loss` with ``row_weight``). The learning rate
-is held (no decay) in this phase. ``--instances 0`` skips imitation (a pure fine-tune of
+of its own construction order (:func:`imitation_loss` with ``row_weight``); ``--pg-windows 0``
+takes every step instead (windows at depths 0, k, 2k, ..., summed: the whole sample's
+log-likelihood with the backbone re-run every k steps; ``learned/README.md``). The learning
+rate is held (no decay) in this phase. ``--instances 0`` skips imitation (a pure fine-tune of
 ``--init``).
 
 Validation: greedy decoding on ``--val`` instances (seeds ``VAL_SEED0 + i``), mean change of
@@ -144,7 +146,7 @@ class TrainConfig:
     pg_steps: int = 0  # phase 3, policy gradient: steps (0: none)
     pg_instances: int = 16  # fresh instances per policy-gradient step
     pg_samples: int = 8  # samples per instance (their mean is the instance's baseline)
-    pg_windows: int = 3  # decoding windows per sample and step (imitation_loss calls)
+    pg_windows: int = 3  # decoding windows per sample and step (0: every step of it)
 
 
 # ---------------------------------------------------------------------------------- teachers
@@ -379,7 +381,8 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
                    nondelay: bool = False, follow: list | None = None,
                    focus: list | None = None, focus_p: float = 0.0,
                    focus_weight: float = 1.0, row_weight: torch.Tensor | None = None,
-                   temperature: float = 1.0) -> tuple[torch.Tensor, dict]:
+                   temperature: float = 1.0, depth: torch.Tensor | None = None,
+                   reduction: str = "mean") -> tuple[torch.Tensor, dict]:
     """Loss of one batch (module docstring); returns (loss, stats). ``nondelay``: the replay
     and the targets keep to the non-delay set and the task distribution is the one non-delay
     decoding samples from (:func:`matap.learned.rollout.nondelay_set`); rows whose plan leaves
@@ -401,17 +404,32 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     ``row_weight`` (B,) (any sign; policy gradient): each row's decoded steps are multiplied by
     it, the mean still divides by the number of decoded steps (the unweighted count); None: 1.
     ``temperature``: the task and agent distributions are softmax(logits / temperature) (the
-    ones :func:`matap.learned.rollout.construct` samples from at that temperature)."""
+    ones :func:`matap.learned.rollout.construct` samples from at that temperature).
+
+    ``depth`` (B,) long: replay each row to exactly that many steps (no random draw, no
+    focus jump; a row with fewer tasks decodes nothing), so that windows at depths 0, k, 2k, ...
+    cover a whole construction. ``reduction``: ``mean`` (the weighted mean over the decoded
+    steps) or ``sum`` (their weighted sum: windows then add up to the whole sample's
+    negative log-likelihood)."""
+    if reduction not in ("mean", "sum"):
+        raise ValueError(f"reduction must be mean or sum, got {reduction!r}")
     env = BatchedEnv(instances, safe=True, device=device)
     tgt = PlanTargets(env, plans)
     order = follow_order(env, follow)
 
     nt = env.n_tasks_i[env.inst_of]
-    # one depth fraction per batch (so that the compacted graphs have similar sizes), jittered
     dv = env.device
-    frac = (torch.rand((), generator=gen, device=dv)
-            + 0.1 * torch.randn(env.B, generator=gen, device=dv)).clamp(0, 1)
-    depth = (frac * nt.float()).long().clamp(max=nt - 1)
+    given_depth = depth is not None
+    if given_depth:
+        depth = torch.as_tensor(depth, dtype=torch.long, device=dv).clone()
+        if depth.shape != (env.B,):
+            raise ValueError(f"depth must have shape ({env.B},), got {tuple(depth.shape)}")
+    else:
+        # one depth fraction per batch (so that the compacted graphs have similar sizes),
+        # jittered
+        frac = (torch.rand((), generator=gen, device=dv)
+                + 0.1 * torch.randn(env.B, generator=gen, device=dv)).clamp(0, 1)
+        depth = (frac * nt.float()).long().clamp(max=nt - 1)
     fmat = None
     if focus is not None and any(focus):
         F = max(len(fs or []) for fs in focus)
@@ -419,7 +437,7 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
         for b, fs in enumerate(focus):
             if fs:
                 fmat[b, : len(fs)] = torch.as_tensor(fs, dtype=torch.long, device=dv)
-    if focus is not None and focus_p > 0:
+    if focus is not None and focus_p > 0 and not given_depth:
         for b, fs in enumerate(focus):
             if fs and float(torch.rand((), generator=gen, device=dv)) < focus_p:
                 k = int(torch.randint(len(fs), (), generator=gen, device=dv))
@@ -488,7 +506,7 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
         with torch.no_grad():
             env.step(t, torch.where(use, ta, -1), active=live)
             tgt.advance(t, live)
-    loss = total / wsum if wsum > 0 else total
+    loss = total / wsum if wsum > 0 and reduction == "mean" else total
     return loss, {"samples": n, "task_acc": hits / max(n, 1), "focus_steps": f_n}
 
 
@@ -898,14 +916,29 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         model.train()
         opt.zero_grad()
         tot, acc = 0.0, 0.0
-        for _ in range(W):
-            loss, st = imitation_loss(model, rows, plans, gen_pg, mcfg.reencode, dev,
-                                      nondelay=cfg.nondelay, follow=orders,
-                                      row_weight=adv.view(-1).float(),
-                                      temperature=cfg.temperature)
-            (loss / W).backward()
-            tot += float(loss.detach()) / W
-            acc += st["task_acc"] / W
+        if W:  # W windows at random depths, each the mean over its decoded steps
+            for _ in range(W):
+                loss, st = imitation_loss(model, rows, plans, gen_pg, mcfg.reencode, dev,
+                                          nondelay=cfg.nondelay, follow=orders,
+                                          row_weight=adv.view(-1).float(),
+                                          temperature=cfg.temperature)
+                (loss / W).backward()
+                tot += float(loss.detach()) / W
+                acc += st["task_acc"] / W
+        else:  # every step of every sample: windows at depths 0, k, 2k, ... summed
+            lens = [len(o) for o in orders]
+            n_all, hit = max(sum(lens), 1), 0.0
+            for d0 in range(0, max(lens), max(mcfg.reencode, 1)):
+                loss, st = imitation_loss(model, rows, plans, gen_pg, mcfg.reencode, dev,
+                                          nondelay=cfg.nondelay, follow=orders,
+                                          row_weight=adv.view(-1).float(),
+                                          temperature=cfg.temperature,
+                                          depth=torch.full((len(rows),), d0),
+                                          reduction="sum")
+                (loss / n_all).backward()
+                tot += float(loss.detach()) / n_all
+                hit += st["task_acc"] * st["samples"]
+            acc = hit / n_all
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
         state["step"] += 1

@@ -77,6 +77,54 @@ def test_row_weight_multiplies_each_rows_steps() -> None:
     assert loss(temperature=0.5)[0] != pytest.approx(base)
 
 
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_whole_sample_windows_add_up_to_the_samples_log_likelihood(k: int) -> None:
+    """``depth`` windows at 0, k, 2k, ... with ``reduction="sum"`` add up, row by row, to the
+    negative log-likelihood of each sample under ``construct``'s own decoding (the task logits
+    it traces when forced along the sample's order, the backbone re-run every k steps; no
+    random ids, so both paths see the same network): two code paths, one number."""
+    torch.manual_seed(2)
+    model = PolicyNet(make_config("tiny", n_skills=4, features=3, agents="join",
+                                  random_ids=False, reencode=k)).eval()
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    insts = [generate(n, agents=AG, seed=40 + n) for n in (3, 4, 5)]
+    env = construct(model, insts, repeat=2, greedy=False, nondelay=True, seed=9,
+                    reencode_tasks=0)
+    orders = [[t for t, _ in env.actions(b)] for b in range(env.B)]
+    rows = [x for x in insts for _ in range(2)]
+    L = max(map(len, orders))
+    forced = torch.full((env.B, L), -1, dtype=torch.long)
+    for b, o in enumerate(orders):
+        forced[b, : len(o)] = torch.as_tensor(o)
+    trace: list = []
+    again = construct(model, rows, greedy=True, nondelay=True, forced=forced, trace=trace,
+                      reencode_tasks=0)
+    assert [[t for t, _ in again.actions(b)] for b in range(env.B)] == orders
+    oracle = torch.zeros(env.B, dtype=torch.float64)
+    for i, tl in enumerate(trace):
+        lp = torch.log_softmax(tl.double(), dim=1)
+        for b, o in enumerate(orders):
+            if i < len(o):
+                oracle[b] -= lp[b, o[i]]
+    gen = torch.Generator().manual_seed(0)
+    for b in range(env.B):
+        w = torch.eye(env.B)[b]
+        total, steps = 0.0, 0
+        for d0 in range(0, L, k):
+            lo, st = imitation_loss(model, rows, env.plans(), gen, k, nondelay=True,
+                                    follow=orders, row_weight=w,
+                                    depth=torch.full((env.B,), d0), reduction="sum")
+            total += float(lo.detach())
+            steps += st["samples"]
+        assert steps == sum(map(len, orders))  # every step of every row, once
+        assert total == pytest.approx(float(oracle[b]), rel=1e-4, abs=1e-4)
+    assert float(oracle.min()) > 0  # the samples had real choices
+    with pytest.raises(ValueError, match="reduction"):
+        imitation_loss(model, rows, env.plans(), gen, k, reduction="max")
+
+
 def _run(tmp_path, name: str, *extra: str) -> int:
     from matap.cli import main
 
@@ -112,8 +160,15 @@ def test_pg_run_checkpoints_resumes_and_reproduces(tmp_path, capsys) -> None:
     assert _run(tmp_path, "a", "--pg-steps", "4", "--resume") == 0
     ck2 = torch.load(tmp_path / "a" / "last.pt", weights_only=False)
     assert ck2["state"]["pg_step"] == 4
+    # --pg-windows 0: every step of each sample; it trains, and differs from windows
+    assert _run(tmp_path, "c", "--pg-steps", "2", "--pg-windows", "0") == 0
+    sd_c = torch.load(tmp_path / "c" / "last.pt", weights_only=False)["state_dict"]
+    assert any(not torch.equal(sd_c[k], init[k]) for k in sd_c)
+    rows_c = list(csv.DictReader((tmp_path / "c" / "log.csv").open()))
+    assert all(np.isfinite(float(r["loss"])) for r in rows_c)
     capsys.readouterr()
     for extra, flag in ((["--pg-samples", "1"], "--pg-samples"),
+                        (["--pg-windows", "-1"], "--pg-windows"),
                         (["--pg-steps", "-1"], "--pg-steps"),
                         (["--pg-instances", "0"], "--pg-instances"),
                         (["--pg-steps", "0"], "--instances")):  # nothing would train

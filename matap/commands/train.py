@@ -83,7 +83,8 @@ def add_arguments(p) -> None:
     p.add_argument("--pg-samples", type=int, default=8,
                    help="policy gradient: samples per instance (at --temperature)")
     p.add_argument("--pg-windows", type=int, default=3,
-                   help="policy gradient: decoding windows per sample and step")
+                   help="policy gradient: decoding windows per sample and step (0: every "
+                        "step, the whole sample's log-likelihood)")
     p.add_argument("--val", type=int, default=16, help="validation instances")
     p.add_argument("--val-every", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
@@ -161,7 +162,8 @@ def run(args) -> int:
     positive_float("--lr", args.lr)
     positive_float("--temperature", args.temperature)
     positive_float("--epochs", args.epochs)
-    for name in ("batch", "samples", "self_instances", "pg_instances", "pg_windows"):
+    nonneg_int("--pg-windows", args.pg_windows)
+    for name in ("batch", "samples", "self_instances", "pg_instances"):
         if getattr(args, name) < 1:
             flag = "--" + name.replace("_", "-")
             raise MatapInputError(f"{flag}: must be >= 1, got {getattr(args, name)}")
