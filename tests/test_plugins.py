@@ -107,3 +107,31 @@ def test_broken_plugin_module_is_one_line(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     with pytest.raises(matap.MatapInputError, match="failed to import.*boom"):
         matap.solve(matap.load(EXAMPLE), "matap_broken_plugin:solve", "cmax")
+
+
+def test_solve_warns_when_the_method_found_no_plan_to_write(tmp_path):
+    """A method that ends without a plan (status unknown: a time limit hit before any plan):
+    exit 0 as for any finished run, ``plan: null`` in the JSON, nothing written at --out or
+    --timetable, and one stderr line saying so instead of silence."""
+    (tmp_path / "matap_nothing.py").write_text(
+        "from matap import Result, Status\n\n\n"
+        "def solve(inst, objective, *, time_limit=None, seed=0):\n"
+        "    return Result('nothing', objective, None, None, 3.0, Status.UNKNOWN, 0.01)\n")
+    env = dict(os.environ, PYTHONPATH=f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    out, tt = tmp_path / "p.json", tmp_path / "t.csv"
+    for extra in ([], ["--json"]):
+        r = subprocess.run([sys.executable, "-m", "matap", "solve", str(EXAMPLE), "--method",
+                            "matap_nothing:solve", "--objective", "cmax", "--out", str(out),
+                            "--timetable", str(tt), *extra],
+                           capture_output=True, text=True, env=env)
+        assert r.returncode == 0, r.stderr
+        assert not out.exists() and not tt.exists()
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and "no plan" in lines[0], r.stderr
+        assert f"--out {out}" in lines[0] and f"--timetable {tt}" in lines[0]
+        if extra:
+            assert json.loads(r.stdout)["plan"] is None
+    r = subprocess.run([sys.executable, "-m", "matap", "solve", str(EXAMPLE), "--method",
+                        "matap_nothing:solve", "--objective", "cmax"],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 0 and r.stderr == ""  # nothing asked to be written: no warning

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 NAME = "solve"
 HELP = "run one method on an instance and write its plan (matap-plan/1)"
 ORDER = 30
@@ -83,6 +85,11 @@ def run(args) -> int:
         sch = evaluate(inst, res.plan)
         timetable.write(args.timetable, inst, res.plan.sequences, sch.start, sch.end,
                         day_start=day_start)
+    if res.plan is None and (args.out or args.timetable is not None):
+        wanted = " and ".join(f"{flag} {v}" for flag, v in (("--out", args.out),
+                              ("--timetable", args.timetable)) if v)
+        sys.stderr.write(f"matap solve: warning: {res.method} found no plan ({res.status}, "
+                         f"{res.time_s:.3g} s); {wanted} not written\n")
     if args.json:
         emit_json(res.to_json(path))
     else:
