@@ -67,6 +67,7 @@ import random
 import sys
 import time
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -916,12 +917,13 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         model.train()
         opt.zero_grad()
         tot, acc = 0.0, 0.0
+        # the samples' advantage-weighted imitation loss on one window
+        nll = partial(imitation_loss, model, rows, plans, gen_pg, mcfg.reencode, dev,
+                      nondelay=cfg.nondelay, follow=orders, row_weight=adv.view(-1).float(),
+                      temperature=cfg.temperature)
         if W:  # W windows at random depths, each the mean over its decoded steps
             for _ in range(W):
-                loss, st = imitation_loss(model, rows, plans, gen_pg, mcfg.reencode, dev,
-                                          nondelay=cfg.nondelay, follow=orders,
-                                          row_weight=adv.view(-1).float(),
-                                          temperature=cfg.temperature)
+                loss, st = nll()
                 (loss / W).backward()
                 tot += float(loss.detach()) / W
                 acc += st["task_acc"] / W
@@ -929,12 +931,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
             lens = [len(o) for o in orders]
             n_all, hit = max(sum(lens), 1), 0.0
             for d0 in range(0, max(lens), max(mcfg.reencode, 1)):
-                loss, st = imitation_loss(model, rows, plans, gen_pg, mcfg.reencode, dev,
-                                          nondelay=cfg.nondelay, follow=orders,
-                                          row_weight=adv.view(-1).float(),
-                                          temperature=cfg.temperature,
-                                          depth=torch.full((len(rows),), d0),
-                                          reduction="sum")
+                loss, st = nll(depth=torch.full((len(rows),), d0), reduction="sum")
                 (loss / n_all).backward()
                 tot += float(loss.detach()) / n_all
                 hit += st["task_acc"] * st["samples"]

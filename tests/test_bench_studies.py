@@ -341,3 +341,38 @@ def test_eval_policy_compare_on_another_row(tmp_path: Path, capsys):
         assert eval_policy.main(argv) == 2, argv
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and ("--tickets" in err or "--agents" in err), err
+
+
+def test_rescore_plans_agrees_with_the_committed_reports_and_catches_a_changed_value(
+        tmp_path: Path) -> None:
+    """Every stored plan of reports/default re-scores to its row; a copy with one value moved
+    by 0.05, and one with a plan turned infeasible, are caught by name."""
+    import shutil
+
+    from matap.bench.studies import rescore_plans
+
+    src = Path(__file__).resolve().parents[1] / "reports" / "default"
+    n, bad = rescore_plans.rescore("default", src)
+    assert n == len(list((src / "plans").glob("*.json"))) > 0
+    assert bad == []
+    dst = tmp_path / "default"
+    shutil.copytree(src, dst)
+    lines = (dst / "results.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    i = next(i for i, line in enumerate(lines[1:], 1)
+             if (dst / "plans" / "{}.{}.{}.json".format(*line.split(",")[:3])).exists())
+    row = lines[i].split(",")
+    row[head.index("value")] = f"{float(row[head.index('value')]) + 0.05:.2f}"
+    lines[i] = ",".join(row)
+    (dst / "results.csv").write_text("\n".join(lines) + "\n")
+    plan = dst / "plans" / f"{row[0]}.{row[1]}.{row[2]}.json"
+    other = sorted(p for p in (dst / "plans").glob("*.json") if p != plan)[0]
+    doc = json.loads(other.read_text())
+    doc["sequences"] = {k: [] for k in doc["sequences"]}  # no task assigned: infeasible
+    other.write_text(json.dumps(doc))
+    n2, bad2 = rescore_plans.rescore("default", dst)
+    assert n2 == n and len(bad2) == 2
+    assert any(plan.name in b and "results.csv says" in b for b in bad2)
+    assert any(other.name in b and "infeasible" in b for b in bad2)
+    assert rescore_plans.main(["--folder", str(dst)]) == 1
+    assert rescore_plans.main(["--folder", str(tmp_path / "none")]) == 2

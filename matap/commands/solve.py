@@ -85,9 +85,10 @@ def run(args) -> int:
         sch = evaluate(inst, res.plan)
         timetable.write(args.timetable, inst, res.plan.sequences, sch.start, sch.end,
                         day_start=day_start)
-    if res.plan is None and (args.out or args.timetable is not None):
-        wanted = " and ".join(f"{flag} {v}" for flag, v in (("--out", args.out),
-                              ("--timetable", args.timetable)) if v)
+    wanted = [f"{flag} {v}" for flag, v in (("--out", args.out), ("--timetable", args.timetable))
+              if v]
+    if res.plan is None and wanted:
+        wanted = " and ".join(wanted)
         sys.stderr.write(f"matap solve: warning: {res.method} found no plan ({res.status}, "
                          f"{res.time_s:.3g} s); {wanted} not written\n")
     if args.json:
