@@ -210,6 +210,23 @@ class BatchedEnv:
         s, divided by the number of agents of s and by the scale; 0 on padding. These are the
         quantities a makespan-minded rule ranks by (most work remaining, bottleneck skill),
         which layouts 1 and 2 do not show."""
+        tick = (self.ticket_left() / self.scale[:, None]).clamp(max=CLIP_LOAD)
+        sc = self.scale[:, None]
+        left = torch.where(self.remaining, self.dur, 0.0)  # (B, T)
+        n_ag = self.skill_onehot.sum(dim=1).clamp(min=1).to(left.dtype)  # (B, S)
+        load = (left[:, :, None] * self.req).sum(dim=1) / n_ag / sc  # (B, S)
+        load = torch.log1p(load)
+        req_load = torch.where(self.req, load[:, None, :], 0.0).max(dim=2).values
+        real_t = self.task_real
+        tf = torch.stack([torch.where(real_t, tick, 0.0), torch.where(real_t, req_load, 0.0)],
+                         dim=2)
+        ag_load = load.gather(1, self.skill.clamp(min=0))
+        af = torch.where(self.agent_real, ag_load, 0.0)[..., None]
+        return tf.float(), af.float()
+
+    def ticket_left(self) -> torch.Tensor:
+        """(B, T) float64: the remaining work of each task's ticket (the summed durations of
+        the ticket's tasks not yet placed), unscaled; 0 on padding."""
         if self._ticket_cache is None:
             from matap.heuristics._tickets import tickets
 
@@ -223,21 +240,10 @@ class BatchedEnv:
                     nk = max(nk, int(t_of.max()) + 1)
             self._ticket_cache = (torch.as_tensor(tof, device=self.device)[self.inst_of], nk)
         tof, nk = self._ticket_cache
-        sc = self.scale[:, None]
         left = torch.where(self.remaining, self.dur, 0.0)  # (B, T)
         per_ticket = torch.zeros(self.B, nk, dtype=left.dtype, device=self.device)
         per_ticket.scatter_add_(1, tof, left)
-        tick = (per_ticket.gather(1, tof) / sc).clamp(max=CLIP_LOAD)
-        n_ag = self.skill_onehot.sum(dim=1).clamp(min=1).to(left.dtype)  # (B, S)
-        load = (left[:, :, None] * self.req).sum(dim=1) / n_ag / sc  # (B, S)
-        load = torch.log1p(load)
-        req_load = torch.where(self.req, load[:, None, :], 0.0).max(dim=2).values
-        real_t = self.task_real
-        tf = torch.stack([torch.where(real_t, tick, 0.0), torch.where(real_t, req_load, 0.0)],
-                         dim=2)
-        ag_load = load.gather(1, self.skill.clamp(min=0))
-        af = torch.where(self.agent_real, ag_load, 0.0)[..., None]
-        return tf.float(), af.float()
+        return torch.where(self.task_real, per_ticket.gather(1, tof), 0.0)
 
     # ------------------------------------------------------------------ queries
     @property

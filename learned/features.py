@@ -37,6 +37,13 @@ Layout version 3 appends dynamic features that a makespan-minded rule ranks by
   summed duration of the unplaced tasks needing s / (number of agents of s) / scale;
 * agent a (+1): log(1 + the remaining load of its skill).
 
+Layout version 4 appends, per task u (+2), where the makespan is heading: with LB_u = the
+earliest start of u + the remaining work of u's ticket (a bound on when the ticket can end if
+u starts it now) and M the makespan of the partial plan (the latest completion so far, the
+agents' ready times included): (LB_u - M) / scale, clipped to [-CLIP, CLIP] (> 0: the ticket
+would extend the makespan), and (LB_u - max_v LB_v) / scale over the remaining tasks v, clipped
+to [-CLIP, 0] (0: u's ticket is the critical one); 0 on padding and placed tasks.
+
 Masks (``task_mask``: remaining real tasks, ``agent_mask``: real agents) come from the env and
 are never computed by the network.
 """
@@ -53,11 +60,13 @@ CLIP = 50.0
 
 
 FEATURE_VERSION = 1  # the default layout; bump when the meaning or order of a feature changes
-FEATURE_VERSIONS = (1, 2, 3)  # the layouts this module builds (module docstring)
+FEATURE_VERSIONS = (1, 2, 3, 4)  # the layouts this module builds (module docstring)
 #: the extra widths of layout 2 (appended after the version-1 features)
 EXTRA_V2 = {"task": 4, "agent": 1, "at": 2}
 #: the extra widths of layout 3 (appended after the version-2 features)
 EXTRA_V3 = {"task": 2, "agent": 1, "at": 0}
+#: the extra widths of layout 4 (appended after the version-3 features)
+EXTRA_V4 = {"task": 2, "agent": 0, "at": 0}
 
 
 def n_features(S: int, version: int = FEATURE_VERSION) -> dict[str, int]:
@@ -69,6 +78,9 @@ def n_features(S: int, version: int = FEATURE_VERSION) -> dict[str, int]:
         w["at"] += EXTRA_V2["at"]
     if version >= 3:
         for k, v in EXTRA_V3.items():
+            w[k] += v
+    if version >= 4:
+        for k, v in EXTRA_V4.items():
             w[k] += v
     return w
 
@@ -161,6 +173,22 @@ def tt_features(env: BatchedEnv) -> torch.Tensor:
     return x.permute(0, 2, 3, 1).float().contiguous()
 
 
+def critical_features(env: BatchedEnv, est: torch.Tensor, tref: torch.Tensor) -> torch.Tensor:
+    """(B, T, 2) float32: layout 4's task extras (module docstring) from the earliest starts
+    ``est`` (inf where no agent can start a task: read as ``tref`` + CLIP scales, as layout
+    1's earliest start) and the rows' reference times ``tref``."""
+    sc = env.scale[:, None]
+    e = torch.where(torch.isfinite(est), est, tref[:, None] + CLIP * sc)
+    lb = e + env.ticket_left()
+    live = env.remaining & env.task_real
+    top = lb.masked_fill(~live, -torch.inf).max(dim=1, keepdim=True).values
+    top = torch.where(torch.isfinite(top), top, 0.0)
+    over = ((lb - env.max_ready[:, None]) / sc).clamp(-CLIP, CLIP)
+    crit = ((lb - top) / sc).clamp(-CLIP, 0.0)
+    return torch.stack([torch.where(live, over, 0.0), torch.where(live, crit, 0.0)],
+                       dim=2).float()
+
+
 def observe(env: BatchedEnv, valid: torch.Tensor | None = None, *, at: bool = True,
             version: int = FEATURE_VERSION) -> Obs:
     """The dynamic features of the current states (``valid``: the env's task mask, computed
@@ -203,6 +231,8 @@ def observe(env: BatchedEnv, valid: torch.Tensor | None = None, *, at: bool = Tr
         tl, al = env.load_features()
         task_x = torch.cat([task_x, tl], dim=2)
         agent_x = torch.cat([agent_x, al], dim=2)
+    if version >= 4:
+        task_x = torch.cat([task_x, critical_features(env, est, tref)], dim=2)
     if not at:
         return Obs(task_x, agent_x, None, env.remaining.clone(), real_a, valid, env, est,
                    version)

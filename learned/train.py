@@ -32,7 +32,9 @@ consecutive steps with the current features (teacher forcing), which is exactly 
 uses the network. Targets are set-valued: every task that is next in the plan for all of its
 agents is a correct choice (the plan is the same whichever of them comes first), so the task
 loss is -log of the probability of that set; the agent loss is the cross-entropy of the plan's
-agent for every required skill.
+agent for every required skill. ``--keep-sets`` widens each step's task target to its keeping
+set (:mod:`matap.learned.keep`: every task after which the teacher's order still reaches the
+teacher's value).
 
 Phase 2, self-improvement (paper section 4.3): each round draws fresh instances (seeds
 ``SELF_SEED0 + ...``), samples ``--samples`` solutions per instance with the current policy,
@@ -148,6 +150,7 @@ class TrainConfig:
     pg_instances: int = 16  # fresh instances per policy-gradient step
     pg_samples: int = 8  # samples per instance (their mean is the instance's baseline)
     pg_windows: int = 3  # decoding windows per sample and step (0: every step of it)
+    keep_sets: bool = False  # imitation targets: the keeping set of each step (learned/keep.py)
 
 
 # ---------------------------------------------------------------------------------- teachers
@@ -338,6 +341,41 @@ class PlanTargets:
             self.ptr[self.env.rows[m], a[m]] += 1
 
 
+def teacher_order(inst: Instance, d: dict) -> list[int]:
+    """The construction order in which ``--follow`` replays the teacher entry ``d`` (its
+    ``order``, or the non-delay replay of its plan in its rule's order)."""
+    if d.get("order") is not None:
+        return [int(t) for t in d["order"]]
+    env = BatchedEnv([inst], safe=True)
+    tgt = PlanTargets(env, [Plan.from_lists(d["sequences"])])
+    order = follow_order(env, [d.get("follow")])
+    one = torch.ones(1, dtype=torch.bool)
+    while not env.all_done:
+        valid = env.valid_tasks()
+        cons = first_in_order(env, tgt.consistent(valid) & nondelay_set(env, valid), order)
+        if not bool(cons.any()):
+            raise ValueError(f"seed {d['seed']}: the plan leaves the non-delay set")
+        t = cons.to(torch.int8).argmax(1)
+        env.step(t, tgt.agents(t))
+        tgt.advance(t, one)
+    return [t for t, _ in env.actions(0)]
+
+
+def keep_entry(inst: Instance, d: dict, objective: str) -> dict:
+    """The cached keeping sets of teacher entry ``d`` (``keep.jsonl``): ``{"seed", "keep"}``,
+    ``keep`` None where the entry's order does not rebuild its value (then the row keeps
+    the one-task targets)."""
+    from .keep import keep_sets
+
+    try:
+        ks, v = keep_sets(inst, teacher_order(inst, d), objective)
+    except ValueError:
+        return {"seed": d["seed"], "keep": None}
+    if abs(v - float(d["value"])) > 1e-6 * max(1.0, abs(v)):
+        return {"seed": d["seed"], "keep": None}
+    return {"seed": d["seed"], "keep": ks}
+
+
 def _pick(mask: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
     """A uniformly random True index per row (0 for rows without any)."""
     w = mask.float()
@@ -383,7 +421,8 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
                    focus: list | None = None, focus_p: float = 0.0,
                    focus_weight: float = 1.0, row_weight: torch.Tensor | None = None,
                    temperature: float = 1.0, depth: torch.Tensor | None = None,
-                   reduction: str = "mean") -> tuple[torch.Tensor, dict]:
+                   reduction: str = "mean", keep: list | None = None
+                   ) -> tuple[torch.Tensor, dict]:
     """Loss of one batch (module docstring); returns (loss, stats). ``nondelay``: the replay
     and the targets keep to the non-delay set and the task distribution is the one non-delay
     decoding samples from (:func:`matap.learned.rollout.nondelay_set`); rows whose plan leaves
@@ -411,7 +450,13 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     focus jump; a row with fewer tasks decodes nothing), so that windows at depths 0, k, 2k, ...
     cover a whole construction. ``reduction``: ``mean`` (the weighted mean over the decoded
     steps) or ``sum`` (their weighted sum: windows then add up to the whole sample's
-    negative log-likelihood)."""
+    negative log-likelihood).
+
+    ``keep``: per plan, the keeping set of every step of its construction order
+    (:func:`matap.learned.keep.keep_sets`: the tasks after which that order still reaches the
+    plan's value), or None. On a row with sets (which must follow its order, ``follow``), the
+    task loss of a decoded step is -log of the probability of that step's set instead of the
+    teacher's one task; the replay still takes the teacher's task."""
     if reduction not in ("mean", "sum"):
         raise ValueError(f"reduction must be mean or sum, got {reduction!r}")
     env = BatchedEnv(instances, safe=True, device=device)
@@ -444,6 +489,18 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
                 k = int(torch.randint(len(fs), (), generator=gen, device=dv))
                 back = int(torch.randint(max(reencode, 1), (), generator=gen, device=dv))
                 depth[b] = max(0, int(fs[k]) - back)
+    kmat = None
+    if keep is not None and any(k is not None for k in keep):
+        if order is None or any(k is not None and f is None
+                                for k, f in zip(keep, follow, strict=True)):
+            raise ValueError("keep: a row with keeping sets must follow its order")
+        L = max(len(k) for k in keep if k is not None)
+        km = np.zeros((env.B, L, env.T), bool)
+        for b, k in enumerate(keep):
+            for i, ts in enumerate(k or []):
+                km[b, i, ts] = True
+        kmat = torch.as_tensor(km, device=dv)
+        has_keep = torch.tensor([k is not None for k in keep], device=dv)
     with torch.no_grad():
         while True:
             act = ((nt - env.n_remaining) < depth) & ~env.done
@@ -482,9 +539,14 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
             tl = tl.masked_fill(~nd, MASKED)
         cons = first_in_order(env, cons, order)
         live = live & cons.any(1)
+        tset = cons
+        if kmat is not None:
+            at = (nt - env.n_remaining).clamp(max=kmat.shape[1] - 1)
+            tset = torch.where(has_keep[:, None], (kmat[env.rows, at] & obs.valid) | cons,
+                               cons)
         logp = torch.log_softmax(tl / temperature if temperature != 1.0 else tl, dim=1)
-        lt = -torch.logsumexp(logp.masked_fill(~cons, -1e9), dim=1)
-        hits += int((cons[env.rows, tl.argmax(1)] & live).sum())
+        lt = -torch.logsumexp(logp.masked_fill(~tset, -1e9), dim=1)
+        hits += int((tset[env.rows, tl.argmax(1)] & live).sum())
         w = live.float()
         if fmat is not None:
             at_focus = (fmat == (nt - env.n_remaining)[:, None]).any(1) & live
@@ -776,6 +838,27 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
             inst_cache[seed] = make_instances([seed], cfg.tickets, cfg.agents, cfg.profile)[0]
         return inst_cache[seed]
 
+    keep_of: dict[int, list | None] = {}
+    if cfg.keep_sets:  # cached like the teacher data
+        keep_path = out / "keep.jsonl"
+        if keep_path.exists():
+            for line in keep_path.read_text().splitlines():
+                if line.strip():
+                    e = json.loads(line)
+                    keep_of[e["seed"]] = e["keep"]
+        with keep_path.open("a") as f:
+            for d in tqdm([d for d in data if d["seed"] not in keep_of], desc="keep sets",
+                          disable=not progress):
+                e = keep_entry(inst_of(d["seed"]), d, cfg.objective)
+                keep_of[e["seed"]] = e["keep"]
+                f.write(json.dumps(e) + "\n")
+                f.flush()
+        if data:
+            ks = [k for k in (keep_of[d["seed"]] for d in data) if k is not None]
+            steps = sum(len(k) for k in ks)
+            log(f"keep sets: {len(ks)} of {len(data)} entries; {steps} steps, mean set size "
+                f"{sum(len(x) for k in ks for x in k) / max(steps, 1):.2f}")
+
     t0_, a0_ = shapes(cfg.tickets, cfg.agents)[0]
     val_insts = make_instances([VAL_SEED0 + i for i in range(cfg.val)], t0_, a0_, cfg.profile)
     val_fcfs = np.array([fcfs_value(i, cfg.objective) for i in val_insts])
@@ -820,9 +903,10 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         follow = [d.get("follow", d.get("order")) if cfg.follow else None for d in batch_d]
         focus = ([d.get("focus") for d in batch_d]
                  if cfg.focus > 0 or cfg.focus_weight != 1 else None)
+        keep = [keep_of.get(d["seed"]) for d in batch_d] if cfg.keep_sets else None
         loss, st = imitation_loss(model, insts, plans, gen, mcfg.reencode, dev,
                                   nondelay=cfg.nondelay, follow=follow, focus=focus,
-                                  focus_p=cfg.focus, focus_weight=cfg.focus_weight)
+                                  focus_p=cfg.focus, focus_weight=cfg.focus_weight, keep=keep)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)

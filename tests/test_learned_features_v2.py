@@ -3,7 +3,8 @@ the start): its features carry exactly what the ``-nd`` rules decide by, the one
 gives the full features' values, and widening a layout-1 network changes no plan. Layout 3
 (remaining work of the ticket, remaining load per skill): its values equal a direct
 computation from the tasks not yet placed at every step, and widening a layout-2 network
-changes no plan."""
+changes no plan. Layout 4 (where the makespan is heading): equal to the numpy MDP's
+earliest starts and makespan at every step; widening a layout-3 network changes no plan."""
 
 from __future__ import annotations
 
@@ -172,4 +173,84 @@ def test_widened_layout2_network_builds_the_same_plans(nondelay: bool) -> None:
     for greedy in (True, False):
         a = construct(model, insts, greedy=greedy, nondelay=nondelay, seed=2).plans()
         b = construct(wide, insts, greedy=greedy, nondelay=nondelay, seed=2).plans()
+        assert _seqs(a) == _seqs(b)
+
+
+def _expected4(state, placed: set[int]) -> np.ndarray:
+    """Layout 4's task extras from the numpy MDP ``state`` (its earliest starts by
+    :func:`matap.heuristics.rules.skill_earliest`, its ``max_ready``), task by task."""
+    from matap.heuristics.rules import skill_earliest
+    from matap.learned.features import CLIP
+
+    inst = state.inst
+    dur = inst.duration
+    scale = float(dur.mean()) if inst.n_tasks and dur.mean() > 0 else 1.0
+    tk = tickets(inst)
+    E = np.max([skill_earliest(state, s) for s in range(inst.n_skills)], axis=0)
+    tref = float(state.ready.min())  # the row's reference time: its earliest ready agent
+    E = np.where(np.isfinite(E), E, tref + CLIP * scale)
+    left = [0.0 if u in placed else float(dur[u]) for u in range(inst.n_tasks)]
+    lb = np.array([E[u] + sum(left[v] for v in tk.groups[tk.ticket_of[u]])
+                   for u in range(inst.n_tasks)])
+    live = [u for u in range(inst.n_tasks) if u not in placed]
+    top = max(lb[live]) if live else 0.0
+    out = np.zeros((inst.n_tasks, 2))
+    for u in live:
+        out[u, 0] = np.clip((lb[u] - state.max_ready) / scale, -CLIP, CLIP)
+        out[u, 1] = np.clip((lb[u] - top) / scale, -CLIP, 0.0)
+    return out
+
+
+def test_critical_features_equal_a_direct_computation_at_every_step() -> None:
+    """On a padded batch (instances of different sizes, each twice), at every step of a random
+    construction, the layout-4 columns equal :func:`_expected4` (the numpy MDP stepped along
+    the same actions) on each row's real tasks, and are 0 on padding."""
+    from matap.mdp import State
+
+    insts = _instances3(6)
+    env = BatchedEnv(insts, repeat=2, safe=True)
+    states = [State(insts[b // 2], safe=True) for b in range(env.B)]
+    g = torch.Generator().manual_seed(2)
+    w3, w4 = n_features(env.S, 3), n_features(env.S, 4)
+    assert w4["task"] - w3["task"] == 2 and w4["agent"] == w3["agent"] and w4["at"] == w3["at"]
+    placed: list[set[int]] = [set() for _ in range(env.B)]
+    seen_crit = False
+    while True:
+        obs = observe(env, at=False, version=4)
+        tx = obs.task_x[:, :, w3["task"]:].double()
+        for b in range(env.B):
+            T = insts[b // 2].n_tasks
+            exp = _expected4(states[b], placed[b])
+            assert np.allclose(tx[b, :T].numpy(), exp, atol=1e-4)
+            assert not tx[b, T:].any()
+            seen_crit |= bool((exp[:, 1] < 0).any())
+        if env.all_done:
+            break
+        t = torch.rand(env.B, env.T, generator=g).masked_fill(~obs.valid, -1.0).argmax(dim=1)
+        ag = env.earliest_agents(t)
+        live = ~env.done
+        for b in torch.nonzero(live).flatten().tolist():
+            placed[b].add(int(t[b]))
+            states[b].step(int(t[b]), [int(a) for a in ag[b].tolist() if a >= 0])
+        env.step(t, ag)
+    assert seen_crit  # the second column is not constant
+
+
+@pytest.mark.parametrize("nondelay", [False, True])
+def test_widened_layout3_network_builds_the_same_plans(nondelay: bool) -> None:
+    """A layout-3 network (random weights, perturbed) widened to layout 4 builds the same
+    plans, greedy and sampled, and its layout signature names 4."""
+    torch.manual_seed(6)
+    cfg = make_config("tiny", n_skills=4)
+    model = PolicyNet(type(cfg)(**{**cfg.to_dict(), "features": 3})).eval()
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    wide = widen_features(model, 4)
+    assert wide.cfg.features == 4
+    assert feature_layout(4, 4).startswith("matap-features/4 ")
+    insts = _instances3(10)
+    for greedy in (True, False):
+        a = construct(model, insts, greedy=greedy, nondelay=nondelay, seed=3).plans()
+        b = construct(wide, insts, greedy=greedy, nondelay=nondelay, seed=3).plans()
         assert _seqs(a) == _seqs(b)

@@ -146,7 +146,7 @@ def test_train_cli_runs_and_rejects_bad_flags(tmp_path, capsys) -> None:
 
     assert CLI_TEACHERS == TEACHERS  # the command's early check knows every teacher
     for flag, value in (("--teacher", "oracle"), ("--model", "huge"), ("--batch", "0"),
-                        ("--features", "4"), ("--focus", "0.5"), ("--lookahead-width", "-1"),
+                        ("--features", "5"), ("--focus", "0.5"), ("--lookahead-width", "-1"),
                         ("--focus-weight", "3")):
         assert main(base + [flag, value]) == 2
         err = capsys.readouterr().err

@@ -24,8 +24,9 @@ def add_arguments(p) -> None:
     p.add_argument("--heads", type=int, default=None)
     p.add_argument("--reencode", type=int, default=None, help="backbone every k steps")
     p.add_argument("--features", type=int, default=None,
-                   help="feature layout: 1 (default), 2 (adds the rules' priority positions) or 3 "
-                        "(2 plus the remaining work of the ticket and per skill); --init from "
+                   help="feature layout: 1 (default), 2 (adds the rules' priority positions), 3 "
+                        "(2 plus the remaining work of the ticket and per skill) or 4 (3 plus "
+                        "where the makespan is heading: learned/README.md); --init from "
                         "a narrower checkpoint widens it with zero weights")
     p.add_argument("--nondelay", action="store_true",
                    help="non-delay decoding in training, validation and self-improvement (for "
@@ -72,6 +73,11 @@ def add_arguments(p) -> None:
     p.add_argument("--focus-weight", type=float, default=1.0,
                    help="weight of a step the lookahead changed in the imitation loss, the "
                         "other steps weighing 1 (lookahead-nd; default 1)")
+    p.add_argument("--keep-sets", action="store_true",
+                   help="imitation: the task target of each step is its keeping set, every "
+                        "task after which the teacher's order still reaches the teacher's "
+                        "value (learned/keep.py; needs --nondelay --follow; cached in the run "
+                        "folder's keep.jsonl)")
     p.add_argument("--polish-time", type=float, default=0.0,
                    help="seconds of ls on each round's best sample (0: none)")
     p.add_argument("--round-steps", type=int, default=2)
@@ -181,6 +187,9 @@ def run(args) -> int:
     nonneg_int("--self-rounds", args.self_rounds)
     nonneg_int("--lookahead-width", args.lookahead_width)
     nonneg_int("--lookahead-passes", args.lookahead_passes)
+    if args.keep_sets and not (args.nondelay and args.follow):
+        raise MatapInputError("--keep-sets: needs --nondelay and --follow (the sets are "
+                              "computed along the teacher's non-delay order)")
     if not 0.0 <= args.focus <= 1.0:
         raise MatapInputError(f"--focus: must be in [0, 1], got {args.focus}")
     seed_arg("--seed", args.seed)
@@ -263,6 +272,7 @@ def run(args) -> int:
         lookahead_width=args.lookahead_width, lookahead_passes=args.lookahead_passes,
         focus=args.focus, focus_weight=args.focus_weight, pg_steps=args.pg_steps,
         pg_instances=args.pg_instances, pg_samples=args.pg_samples, pg_windows=args.pg_windows,
+        keep_sets=args.keep_sets,
     )
     command = getattr(args, "stage_command", None) or (
         ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py"))

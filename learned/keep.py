@@ -1,0 +1,85 @@
+"""Value-keeping target sets (``matap train --keep-sets``): at each step of a teacher's
+non-delay construction, every task after which the teacher's own order still reaches the
+teacher's value.
+
+A teacher plan replayed in its construction order ``order`` (the non-delay reading, agents by
+the ``join`` rule) passes through states s_0, s_1, ...; at s_i the non-delay set N_i holds the
+tasks a non-delay construction may take. For a task c of N_i, the *completion* of "``order``'s
+first i tasks, then c" takes at every later step the task of the non-delay set that comes
+first in ``order`` (``order`` as a priority list; c's own place is skipped). The keeping set
+K_i is {c in N_i : completion value <= the teacher's value + ``tol``}. ``order[i]`` is always in
+it (its completion is the teacher's plan), so K_i is never empty; on C_max many decisions do
+not touch the critical path and K_i is most of N_i there, while a decision the makespan hangs
+on leaves K_i = {order[i]}. The imitation loss then asks for the probability of K_i instead of
+the single task the teacher happened to take (``imitation_loss`` ``keep``).
+
+The completions are rule-like constructions (no network): one batched env per chunk of
+(step, task) pairs, every row the same instance, so the sets of an instance cost about
+n * (mean |N_i|) rows of n steps.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from matap.instance import Instance
+
+from .env import BatchedEnv
+from .rollout import nondelay_set
+
+
+def replay_order(inst: Instance, order: list[int]) -> tuple[list[list[int]], float, float]:
+    """Replay ``order`` (non-delay, ``join`` agents): the non-delay set of each step, and the
+    C_sum and C_max of the plan it builds. Raises ValueError where a task of ``order`` is not
+    in its step's non-delay set."""
+    env = BatchedEnv([inst], safe=True)
+    sets = []
+    for i, t in enumerate(order):
+        nd = nondelay_set(env, env.valid_tasks())[0]
+        if not bool(nd[t]):
+            raise ValueError(f"order: task {t} at step {i} is not in the non-delay set")
+        sets.append(nd.nonzero().flatten().tolist())
+        tt = torch.tensor([t])
+        env.step(tt, env.join_agents(tt))
+    if not bool(env.done.all()):
+        raise ValueError(f"order: {len(order)} tasks, the instance has {inst.n_tasks}")
+    return sets, float(env.objective("csum")[0]), float(env.objective("cmax")[0])
+
+
+def completions(inst: Instance, order: list[int], pairs: list[tuple[int, int]],
+                objective: str) -> torch.Tensor:
+    """(len(pairs),) float64: the value of the completion (module docstring) of each
+    (step i, task c) of ``pairs``; c must be in step i's non-delay set along ``order``."""
+    n = len(order)
+    pos = torch.full((inst.n_tasks,), float(n), dtype=torch.float64)
+    pos[torch.as_tensor(order)] = torch.arange(n, dtype=torch.float64)
+    R = len(pairs)
+    env = BatchedEnv([inst], repeat=R, safe=True)
+    at = torch.as_tensor([i for i, _ in pairs])
+    dev_task = torch.as_tensor([c for _, c in pairs])
+    ordt = torch.as_tensor(order)
+    for k in range(n):
+        nd = nondelay_set(env, env.valid_tasks())
+        first = pos[None, :].expand(R, -1).masked_fill(~nd, torch.inf).argmin(dim=1)
+        t = torch.where(at > k, ordt[k], torch.where(at == k, dev_task, first))
+        if not bool(nd[env.rows, t].all()):
+            raise ValueError(f"pairs: a task that is not in the non-delay set at step {k}")
+        env.step(t, env.join_agents(t))
+    return env.objective(objective)
+
+
+def keep_sets(inst: Instance, order: list[int], objective: str, *, tol: float = 1e-6,
+              max_rows: int = 512) -> tuple[list[list[int]], float]:
+    """The keeping set of every step of ``order`` (module docstring) and the teacher's value
+    (of ``order`` replayed). Deterministic; ``max_rows`` completions run at a time."""
+    sets, csum, cmax = replay_order(inst, order)
+    value = cmax if objective == "cmax" else csum
+    pairs = [(i, c) for i, nd in enumerate(sets) for c in nd if c != order[i]]
+    keep = [[order[i]] for i in range(len(order))]
+    for j in range(0, len(pairs), max_rows):
+        chunk = pairs[j : j + max_rows]
+        v = completions(inst, order, chunk, objective)
+        for (i, c), x in zip(chunk, v.tolist(), strict=True):
+            if x <= value + tol:
+                keep[i].append(c)
+    return [sorted(k) for k in keep], value

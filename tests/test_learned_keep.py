@@ -1,0 +1,167 @@
+"""Keeping sets (``matap.learned.keep``, ``matap train --keep-sets``): checked against an
+independent oracle (the numpy MDP ``matap.mdp.State`` with the ``-nd`` rules' own non-delay
+candidates, ``join`` agents and ``decode_nondelay``, scored by the evaluator), on random
+data-center instances; the teacher's task is in every set; the set-valued loss is the
+one-task loss where every set is a singleton and never above it otherwise; a run trains."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+torch.set_num_threads(1)
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from matap.datacenter import generate  # noqa: E402
+from matap.heuristics.rules import (  # noqa: E402
+    decode_nondelay,
+    join_agents,
+    nondelay_candidates,
+    priority_order,
+)
+from matap.learned.keep import keep_sets, replay_order  # noqa: E402
+from matap.learned.train import (  # noqa: E402
+    TrainConfig,
+    imitation_loss,
+    keep_entry,
+    teacher_order,
+    teacher_plan_nd,
+    train,
+)
+from matap.mdp import State  # noqa: E402
+from matap.plan import Plan, evaluate  # noqa: E402
+
+AG = {"DR": 2, "HW": 2, "WR": 1, "WS": 1}
+
+
+def _instance(seed: int, tickets: int):
+    return generate(tickets, agents=AG, seed=seed)
+
+
+def _random_order(inst, seed: int) -> list[int]:
+    """A random non-delay construction order (a random priority list, decoded non-delay)."""
+    rng = np.random.default_rng(seed)
+    st_ = State(inst, safe=True)
+    decode_nondelay(st_, rng.permutation(inst.n_tasks))
+    return [t for t, _ in st_.actions]
+
+
+def _oracle(inst, order: list[int], objective: str) -> list[list[int]]:
+    """The keeping sets by the numpy MDP (module docstring)."""
+    value = evaluate(inst, _replay(inst, order)).objective(objective)
+    out = []
+    state = State(inst, safe=True)
+    for t in order:
+        keep = []
+        for c in nondelay_candidates(state).tolist():
+            s2 = state.copy()
+            s2.step(c, join_agents(s2, c))
+            decode_nondelay(s2, order)
+            if evaluate(inst, s2.plan()).objective(objective) <= value + 1e-6:
+                keep.append(c)
+        out.append(sorted(keep))
+        state.step(t, join_agents(state, t))
+    return out
+
+
+def _replay(inst, order: list[int]) -> Plan:
+    state = State(inst, safe=True)
+    for t in order:
+        state.step(t, join_agents(state, t))
+    return state.plan()
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6), tickets=st.integers(2, 6),
+       objective=st.sampled_from(["cmax", "csum"]))
+def test_keep_sets_match_the_numpy_oracle(seed: int, tickets: int, objective: str) -> None:
+    inst = _instance(seed, tickets)
+    order = _random_order(inst, seed)
+    ks, value = keep_sets(inst, order, objective, max_rows=7)  # several chunks
+    assert value == pytest.approx(evaluate(inst, _replay(inst, order)).objective(objective))
+    assert ks == _oracle(inst, order, objective)
+    assert all(t in k for t, k in zip(order, ks, strict=True))
+
+
+def test_replay_order_rejects_a_task_outside_the_nondelay_set() -> None:
+    inst = _instance(3, 5)
+    order = _random_order(inst, 3)
+    sets, _, _ = replay_order(inst, order)
+    i = next(i for i, s in enumerate(sets) if len(s) < len(set(order[i:])))
+    bad = next(t for t in order[i:] if t not in sets[i])
+    with pytest.raises(ValueError, match="non-delay set"):
+        replay_order(inst, order[:i] + [bad] + [t for t in order[i:] if t != bad])
+
+
+def test_a_rule_entry_replays_in_its_rules_order() -> None:
+    """teacher_order of a best-nd entry (a rule to follow, no order) is that rule's own
+    non-delay order, and keep_entry finds its value again."""
+    inst = _instance(11, 6)
+    plan, val, follow = teacher_plan_nd(inst, "cmax")
+    d = {"seed": 11, "value": val, "sequences": [list(map(int, q)) for q in plan.sequences],
+         "follow": follow}
+    st_ = State(inst, safe=True)
+    decode_nondelay(st_, priority_order(inst, follow.removesuffix("-nd"))[0])
+    assert teacher_order(inst, d) == [t for t, _ in st_.actions]
+    e = keep_entry(inst, d, "cmax")
+    assert e["keep"] is not None and len(e["keep"]) == inst.n_tasks
+    assert keep_entry(inst, dict(d, value=val + 1.0), "cmax")["keep"] is None
+
+
+def _loss(model, insts, plans, follow, keep):
+    gen = torch.Generator().manual_seed(5)
+    return imitation_loss(model, insts, plans, gen, 2, nondelay=True, follow=follow,
+                          keep=keep)
+
+
+def test_the_set_loss_is_the_one_task_loss_on_singletons_and_never_above_it() -> None:
+    from matap.learned.model import PolicyNet, make_config
+
+    torch.manual_seed(0)
+    model = PolicyNet(make_config("tiny", n_skills=4, features=3, agents="join")).eval()
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    insts = [_instance(s, 6) for s in (21, 22, 23)]
+    orders = [_random_order(i, k) for k, i in enumerate(insts)]
+    plans = [_replay(i, o) for i, o in zip(insts, orders, strict=True)]
+    base, _ = _loss(model, insts, plans, orders, None)
+    single = [[[t] for t in o] for o in orders]
+    same, _ = _loss(model, insts, plans, orders, single)
+    assert float(same.detach()) == pytest.approx(float(base.detach()), rel=1e-6)
+    ks = [keep_sets(i, o, "cmax")[0] for i, o in zip(insts, orders, strict=True)]
+    assert any(len(k) > 1 for kk in ks for k in kk)
+    with_sets, _ = _loss(model, insts, plans, orders, ks)
+    assert float(with_sets.detach()) <= float(base.detach()) + 1e-9
+    with pytest.raises(ValueError, match="follow its order"):
+        _loss(model, insts, plans, None, ks)
+
+
+def test_a_keep_sets_run_trains_and_caches_its_sets(tmp_path) -> None:
+    cfg = TrainConfig(objective="cmax", model="tiny", tickets=4, agents=AG, teacher="best-nd",
+                      instances=4, epochs=2, batch=2, val=2, val_every=2, threads=1,
+                      nondelay=True, follow=True, keep_sets=True,
+                      model_overrides={"features": 3, "agents": "join"})
+    train(cfg, tmp_path / "run", progress=False, log=lambda *_: None)
+    rows = [json.loads(x) for x in (tmp_path / "run" / "keep.jsonl").read_text().splitlines()]
+    data = [json.loads(x) for x in (tmp_path / "run" / "teacher.jsonl").read_text().splitlines()]
+    assert sorted(r["seed"] for r in rows) == sorted(d["seed"] for d in data)
+    assert all(r["keep"] is not None for r in rows)
+
+
+def test_keep_sets_without_follow_is_one_line_and_exit_2(tmp_path, capsys) -> None:
+    from matap.cli import main
+
+    base = ["train", "--objective", "cmax", "--model", "tiny", "--tickets", "4", "--agents",
+            "DR=2,HW=2,WR=1,WS=1", "--instances", "2", "--epochs", "1", "--val", "1",
+            "--threads", "1", "--no-progress", "--keep-sets", "--teacher", "best-nd"]
+    for extra in ([], ["--nondelay"], ["--follow"]):
+        assert main([*base, *extra, "--out", str(tmp_path / "r")]) == 2
+        err = capsys.readouterr().err
+        assert "--keep-sets" in err and "Traceback" not in err and err.count("\n") == 1
+    assert not (tmp_path / "r").exists()
