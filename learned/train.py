@@ -363,10 +363,12 @@ def teacher_order(inst: Instance, d: dict) -> list[int]:
 
 def keep_entry(inst: Instance, d: dict, objective: str) -> dict:
     """The cached keeping sets of teacher entry ``d`` (``keep.jsonl``): ``{"seed", "keep"}``,
-    ``keep`` None where the entry's order does not rebuild its value (then the row keeps
-    the one-task targets)."""
+    ``keep`` None where the entry has no order to follow (neither ``order`` nor ``follow``)
+    or its order does not rebuild its value (then the row keeps the one-task targets)."""
     from .keep import keep_sets
 
+    if d.get("order") is None and d.get("follow") is None:  # not replayed in an order
+        return {"seed": d["seed"], "keep": None}
     try:
         ks, v = keep_sets(inst, teacher_order(inst, d), objective)
     except ValueError:

@@ -111,6 +111,8 @@ def test_a_rule_entry_replays_in_its_rules_order() -> None:
     e = keep_entry(inst, d, "cmax")
     assert e["keep"] is not None and len(e["keep"]) == inst.n_tasks
     assert keep_entry(inst, dict(d, value=val + 1.0), "cmax")["keep"] is None
+    no_order = {k: v for k, v in d.items() if k != "follow"}  # e.g. an ls plan: no order
+    assert keep_entry(inst, no_order, "cmax")["keep"] is None
 
 
 def _loss(model, insts, plans, follow, keep):
