@@ -16,6 +16,10 @@ the single task the teacher happened to take (``imitation_loss`` ``keep``).
 The completions are rule-like constructions (no network): one batched env per chunk of
 (step, task) pairs, every row the same instance, so the sets of an instance cost about
 n * (mean |N_i|) rows of n steps.
+
+A completion can also beat the teacher: :func:`improve_order` takes the best one as the new
+order and repeats (a steepest-descent over one-task deviations with the order as its own
+completion rule), a cheap improvement of a teacher plan that stays a non-delay order.
 """
 
 from __future__ import annotations
@@ -47,9 +51,10 @@ def replay_order(inst: Instance, order: list[int]) -> tuple[list[list[int]], flo
 
 
 def completions(inst: Instance, order: list[int], pairs: list[tuple[int, int]],
-                objective: str) -> torch.Tensor:
+                objective: str, *, orders: bool = False):
     """(len(pairs),) float64: the value of the completion (module docstring) of each
-    (step i, task c) of ``pairs``; c must be in step i's non-delay set along ``order``."""
+    (step i, task c) of ``pairs``; c must be in step i's non-delay set along ``order``.
+    ``orders``: also return each completion's construction order (a list per pair)."""
     n = len(order)
     pos = torch.full((inst.n_tasks,), float(n), dtype=torch.float64)
     pos[torch.as_tensor(order)] = torch.arange(n, dtype=torch.float64)
@@ -65,6 +70,8 @@ def completions(inst: Instance, order: list[int], pairs: list[tuple[int, int]],
         if not bool(nd[env.rows, t].all()):
             raise ValueError(f"pairs: a task that is not in the non-delay set at step {k}")
         env.step(t, env.join_agents(t))
+    if orders:
+        return env.objective(objective), [[t for t, _ in env.actions(b)] for b in range(R)]
     return env.objective(objective)
 
 
@@ -83,3 +90,27 @@ def keep_sets(inst: Instance, order: list[int], objective: str, *, tol: float = 
             if x <= value + tol:
                 keep[i].append(c)
     return [sorted(k) for k in keep], value
+
+
+def improve_order(inst: Instance, order: list[int], objective: str, *, passes: int = 4,
+                  max_rows: int = 512) -> tuple[list[int], float, int]:
+    """Steepest descent over one-task deviations (module docstring): at most ``passes``
+    times, the best completion of every (step, task) of the current order replaces it where
+    it is strictly better. Returns (order, its value, the passes that improved); the order
+    is a non-delay order never worse than the given one. Deterministic."""
+    value = replay_order(inst, order)[2 if objective == "cmax" else 1]
+    improved = 0
+    for _ in range(passes):
+        sets = replay_order(inst, order)[0]
+        pairs = [(i, c) for i, nd in enumerate(sets) for c in nd if c != order[i]]
+        best = None
+        for j in range(0, len(pairs), max_rows):
+            v, o = completions(inst, order, pairs[j : j + max_rows], objective, orders=True)
+            r = int(v.argmin())
+            if best is None or float(v[r]) < best[0]:
+                best = (float(v[r]), o[r])
+        if best is None or best[0] >= value - 1e-9:
+            break
+        value, order = best
+        improved += 1
+    return order, value, improved

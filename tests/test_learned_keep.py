@@ -167,3 +167,33 @@ def test_keep_sets_without_follow_is_one_line_and_exit_2(tmp_path, capsys) -> No
         err = capsys.readouterr().err
         assert "--keep-sets" in err and "Traceback" not in err and err.count("\n") == 1
     assert not (tmp_path / "r").exists()
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6), objective=st.sampled_from(["cmax", "csum"]))
+def test_improve_order_is_a_steepest_descent_over_the_oracles_completions(seed: int,
+                                                                         objective: str
+                                                                         ) -> None:
+    """One pass of improve_order reaches the best value of the numpy oracle's completions
+    when that beats the order (else it keeps the order), its order replays to its value, and
+    more passes never get worse."""
+    from matap.learned.keep import improve_order
+
+    inst = _instance(seed, 6)
+    order = _random_order(inst, seed)
+    v0 = evaluate(inst, _replay(inst, order)).objective(objective)
+    best = v0
+    state = State(inst, safe=True)
+    for t in order:
+        for c in nondelay_candidates(state).tolist():
+            s2 = state.copy()
+            s2.step(c, join_agents(s2, c))
+            decode_nondelay(s2, order)
+            best = min(best, evaluate(inst, s2.plan()).objective(objective))
+        state.step(t, join_agents(state, t))
+    o1, v1, k1 = improve_order(inst, order, objective, passes=1, max_rows=5)
+    assert v1 == pytest.approx(best) and (k1 == 1) == (best < v0 - 1e-9)
+    assert evaluate(inst, _replay(inst, o1)).objective(objective) == pytest.approx(v1)
+    o4, v4, _ = improve_order(inst, order, objective, passes=4)
+    assert v4 <= v1 + 1e-9
+    assert evaluate(inst, _replay(inst, o4)).objective(objective) == pytest.approx(v4)
