@@ -173,13 +173,12 @@ def tt_features(env: BatchedEnv) -> torch.Tensor:
     return x.permute(0, 2, 3, 1).float().contiguous()
 
 
-def critical_features(env: BatchedEnv, est: torch.Tensor, tref: torch.Tensor) -> torch.Tensor:
+def critical_features(env: BatchedEnv, est: torch.Tensor) -> torch.Tensor:
     """(B, T, 2) float32: layout 4's task extras (module docstring) from the earliest starts
-    ``est`` (inf where no agent can start a task: read as ``tref`` + CLIP scales, as layout
-    1's earliest start) and the rows' reference times ``tref``."""
+    ``est`` as layout 1 reads them (a task no agent can start now at the reference time + CLIP
+    scales)."""
     sc = env.scale[:, None]
-    e = torch.where(torch.isfinite(est), est, tref[:, None] + CLIP * sc)
-    lb = e + env.ticket_left()
+    lb = est + env.ticket_left()
     live = env.remaining & env.task_real
     top = lb.masked_fill(~live, -torch.inf).max(dim=1, keepdim=True).values
     top = torch.where(torch.isfinite(top), top, 0.0)
@@ -206,7 +205,8 @@ def observe(env: BatchedEnv, valid: torch.Tensor | None = None, *, at: bool = Tr
 
     allowed = env.allowed()
     est = env.earliest_start(allowed)
-    est_x = shift(torch.where(torch.isfinite(est), est, tref[:, None] + CLIP * sc), sc)
+    est_f = torch.where(torch.isfinite(est), est, tref[:, None] + CLIP * sc)
+    est_x = shift(est_f, sc)
     ect_x = (est_x + env.dur / sc).clamp(max=CLIP)
     has_succ = (env.succ >= 0).any(dim=1)
     task_x = torch.cat([
@@ -232,7 +232,7 @@ def observe(env: BatchedEnv, valid: torch.Tensor | None = None, *, at: bool = Tr
         task_x = torch.cat([task_x, tl], dim=2)
         agent_x = torch.cat([agent_x, al], dim=2)
     if version >= 4:
-        task_x = torch.cat([task_x, critical_features(env, est, tref)], dim=2)
+        task_x = torch.cat([task_x, critical_features(env, est_f)], dim=2)
     if not at:
         return Obs(task_x, agent_x, None, env.remaining.clone(), real_a, valid, env, est,
                    version)

@@ -8,18 +8,20 @@ tasks a non-delay construction may take. For a task c of N_i, the *completion* o
 first i tasks, then c" takes at every later step the task of the non-delay set that comes
 first in ``order`` (``order`` as a priority list; c's own place is skipped). The keeping set
 K_i is {c in N_i : completion value <= the teacher's value + ``tol``}. ``order[i]`` is always in
-it (its completion is the teacher's plan), so K_i is never empty; on C_max many decisions do
-not touch the critical path and K_i is most of N_i there, while a decision the makespan hangs
-on leaves K_i = {order[i]}. The imitation loss then asks for the probability of K_i instead of
-the single task the teacher happened to take (``imitation_loss`` ``keep``).
+it (its completion is the teacher's plan), so K_i is never empty. On C_max the sets are small
+(a list schedule's makespan moves with almost any change of order: mean size 1.8 against 7-9
+tasks in N_i on the lookahead teacher's entries, model card "Session 16"). The imitation loss
+then asks for the probability of K_i instead of the single task the teacher happened to take
+(``imitation_loss`` ``keep``).
 
-The completions are rule-like constructions (no network): one batched env per chunk of
-(step, task) pairs, every row the same instance, so the sets of an instance cost about
-n * (mean |N_i|) rows of n steps.
+The completions are rule-like constructions (no network): one
+batched env per chunk of (step, task) pairs, every row the same instance, so the sets of an
+instance cost about n * (mean |N_i|) rows of n steps.
 
-A completion can also beat the teacher: :func:`improve_order` takes the best one as the new
-order and repeats (a steepest-descent over one-task deviations with the order as its own
-completion rule), a cheap improvement of a teacher plan that stays a non-delay order.
+A completion can also beat the teacher:
+:func:`improve_order` takes the best one as the new order and repeats (a steepest-descent over
+one-task deviations with the order as its own completion rule), a cheap improvement of a
+teacher plan that stays a non-delay order.
 """
 
 from __future__ import annotations
@@ -32,10 +34,11 @@ from .env import BatchedEnv
 from .rollout import nondelay_set
 
 
-def replay_order(inst: Instance, order: list[int]) -> tuple[list[list[int]], float, float]:
-    """Replay ``order`` (non-delay, ``join`` agents): the non-delay set of each step, and the
-    C_sum and C_max of the plan it builds. Raises ValueError where a task of ``order`` is not
-    in its step's non-delay set."""
+def replay_order(inst: Instance, order: list[int], objective: str
+                 ) -> tuple[list[list[int]], float]:
+    """Replay ``order`` (non-delay, ``join`` agents): the non-delay set of each step and the
+    ``objective`` of the plan it builds. Raises ValueError where a task of ``order`` is not in
+    its step's non-delay set."""
     env = BatchedEnv([inst], safe=True)
     sets = []
     for i, t in enumerate(order):
@@ -47,7 +50,7 @@ def replay_order(inst: Instance, order: list[int]) -> tuple[list[list[int]], flo
         env.step(tt, env.join_agents(tt))
     if not bool(env.done.all()):
         raise ValueError(f"order: {len(order)} tasks, the instance has {inst.n_tasks}")
-    return sets, float(env.objective("csum")[0]), float(env.objective("cmax")[0])
+    return sets, float(env.objective(objective)[0])
 
 
 def completions(inst: Instance, order: list[int], pairs: list[tuple[int, int]],
@@ -75,20 +78,36 @@ def completions(inst: Instance, order: list[int], pairs: list[tuple[int, int]],
     return env.objective(objective)
 
 
+def one_task_deviations(inst: Instance, order: list[int], objective: str, *,
+                        max_rows: int = 512, with_orders: bool = False
+                        ) -> tuple[float, list[tuple[int, int]], torch.Tensor, list[list[int]]]:
+    """Every one-task deviation from ``order`` and its completion: ``order``'s value, the
+    (step, task) pairs (every other task of each step's non-delay set), their completion
+    values and (``with_orders``, else []) completion orders; ``max_rows`` completions run at
+    a time."""
+    sets, value = replay_order(inst, order, objective)
+    pairs = [(i, c) for i, nd in enumerate(sets) for c in nd if c != order[i]]
+    vals, orders = [torch.zeros(0, dtype=torch.float64)], []
+    for j in range(0, len(pairs), max_rows):
+        chunk = pairs[j : j + max_rows]
+        if with_orders:
+            v, o = completions(inst, order, chunk, objective, orders=True)
+            orders += o
+        else:
+            v = completions(inst, order, chunk, objective)
+        vals.append(v)
+    return value, pairs, torch.cat(vals), orders
+
+
 def keep_sets(inst: Instance, order: list[int], objective: str, *, tol: float = 1e-6,
               max_rows: int = 512) -> tuple[list[list[int]], float]:
     """The keeping set of every step of ``order`` (module docstring) and the teacher's value
-    (of ``order`` replayed). Deterministic; ``max_rows`` completions run at a time."""
-    sets, csum, cmax = replay_order(inst, order)
-    value = cmax if objective == "cmax" else csum
-    pairs = [(i, c) for i, nd in enumerate(sets) for c in nd if c != order[i]]
-    keep = [[order[i]] for i in range(len(order))]
-    for j in range(0, len(pairs), max_rows):
-        chunk = pairs[j : j + max_rows]
-        v = completions(inst, order, chunk, objective)
-        for (i, c), x in zip(chunk, v.tolist(), strict=True):
-            if x <= value + tol:
-                keep[i].append(c)
+    (of ``order`` replayed). Deterministic."""
+    value, pairs, v, _ = one_task_deviations(inst, order, objective, max_rows=max_rows)
+    keep = [[t] for t in order]
+    for (i, c), x in zip(pairs, v.tolist(), strict=True):
+        if x <= value + tol:
+            keep[i].append(c)
     return [sorted(k) for k in keep], value
 
 
@@ -98,19 +117,13 @@ def improve_order(inst: Instance, order: list[int], objective: str, *, passes: i
     times, the best completion of every (step, task) of the current order replaces it where
     it is strictly better. Returns (order, its value, the passes that improved); the order
     is a non-delay order never worse than the given one. Deterministic."""
-    value = replay_order(inst, order)[2 if objective == "cmax" else 1]
-    improved = 0
-    for _ in range(passes):
-        sets = replay_order(inst, order)[0]
-        pairs = [(i, c) for i, nd in enumerate(sets) for c in nd if c != order[i]]
-        best = None
-        for j in range(0, len(pairs), max_rows):
-            v, o = completions(inst, order, pairs[j : j + max_rows], objective, orders=True)
-            r = int(v.argmin())
-            if best is None or float(v[r]) < best[0]:
-                best = (float(v[r]), o[r])
-        if best is None or best[0] >= value - 1e-9:
+    value, improved = replay_order(inst, order, objective)[1], 0
+    while improved < passes:
+        _, pairs, v, orders = one_task_deviations(inst, order, objective, max_rows=max_rows,
+                                                  with_orders=True)
+        if not pairs or float(v.min()) >= value - 1e-9:
             break
-        value, order = best
+        r = int(v.argmin())
+        value, order = float(v[r]), orders[r]
         improved += 1
     return order, value, improved

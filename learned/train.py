@@ -740,6 +740,18 @@ def widen_features(model: PolicyNet, version: int) -> PolicyNet:
 
 
 # ---------------------------------------------------------------------------------- driver
+def _by_seed(path: Path) -> dict[int, dict]:
+    """The entries of a run folder's JSON-lines cache (``teacher.jsonl``, ``keep.jsonl``) by
+    seed (the last one of a seed wins); {} when there is none."""
+    out: dict[int, dict] = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            if line.strip():
+                d = json.loads(line)
+                out[d["seed"]] = d
+    return out
+
+
 def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: bool = True,
           log=print, command: list[str] | None = None) -> Path:
     """Run (or resume) a training; returns the path of the final checkpoint ``last.pt``."""
@@ -791,12 +803,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
 
     # ---- teacher data (cached in the run folder, so a resumed run does not recompute it)
     data_path = out / "teacher.jsonl"
-    done: dict[int, dict] = {}
-    if data_path.exists():
-        for line in data_path.read_text().splitlines():
-            if line.strip():
-                d = json.loads(line)
-                done[d["seed"]] = d
+    done = _by_seed(data_path)
     seeds = [TRAIN_SEED0 + i for i in range(cfg.instances)]
     todo = [s for s in seeds if s not in done]
     if todo and cfg.teacher in POLICY_TEACHERS:
@@ -843,11 +850,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
     keep_of: dict[int, list | None] = {}
     if cfg.keep_sets:  # cached like the teacher data
         keep_path = out / "keep.jsonl"
-        if keep_path.exists():
-            for line in keep_path.read_text().splitlines():
-                if line.strip():
-                    e = json.loads(line)
-                    keep_of[e["seed"]] = e["keep"]
+        keep_of = {s: e["keep"] for s, e in _by_seed(keep_path).items()}
         with keep_path.open("a") as f:
             for d in tqdm([d for d in data if d["seed"] not in keep_of], desc="keep sets",
                           disable=not progress):

@@ -157,22 +157,25 @@ def test_load_features_equal_a_direct_computation_at_every_step() -> None:
 
 
 @pytest.mark.parametrize("nondelay", [False, True])
-def test_widened_layout2_network_builds_the_same_plans(nondelay: bool) -> None:
-    """A layout-2 network (random weights, perturbed so that no input is unused) widened to
-    layout 3 builds the same plans, greedy and sampled, and its layout signature names 3."""
-    torch.manual_seed(5)
+@pytest.mark.parametrize(("old", "new", "seed"), [(2, 3, 5), (3, 4, 6)])
+def test_widened_network_of_layout_2_or_3_builds_the_same_plans(old: int, new: int, seed: int,
+                                                                nondelay: bool) -> None:
+    """A layout-2 (layout-3) network (random weights, perturbed so that no input is unused)
+    widened to layout 3 (4) builds the same plans, greedy and sampled, and its layout
+    signature names the new layout."""
+    torch.manual_seed(seed)
     cfg = make_config("tiny", n_skills=4)
-    model = PolicyNet(type(cfg)(**{**cfg.to_dict(), "features": 2})).eval()
+    model = PolicyNet(type(cfg)(**{**cfg.to_dict(), "features": old})).eval()
     with torch.no_grad():
         for p in model.parameters():
             p.add_(0.3 * torch.randn_like(p))
-    wide = widen_features(model, 3)
-    assert wide.cfg.features == 3
-    assert feature_layout(4, 3).startswith("matap-features/3 ")
-    insts = _instances3(9)
+    wide = widen_features(model, new)
+    assert wide.cfg.features == new
+    assert feature_layout(4, new).startswith(f"matap-features/{new} ")
+    insts = _instances3(seed + 4)
     for greedy in (True, False):
-        a = construct(model, insts, greedy=greedy, nondelay=nondelay, seed=2).plans()
-        b = construct(wide, insts, greedy=greedy, nondelay=nondelay, seed=2).plans()
+        a = construct(model, insts, greedy=greedy, nondelay=nondelay, seed=seed - 3).plans()
+        b = construct(wide, insts, greedy=greedy, nondelay=nondelay, seed=seed - 3).plans()
         assert _seqs(a) == _seqs(b)
 
 
@@ -234,23 +237,3 @@ def test_critical_features_equal_a_direct_computation_at_every_step() -> None:
             states[b].step(int(t[b]), [int(a) for a in ag[b].tolist() if a >= 0])
         env.step(t, ag)
     assert seen_crit  # the second column is not constant
-
-
-@pytest.mark.parametrize("nondelay", [False, True])
-def test_widened_layout3_network_builds_the_same_plans(nondelay: bool) -> None:
-    """A layout-3 network (random weights, perturbed) widened to layout 4 builds the same
-    plans, greedy and sampled, and its layout signature names 4."""
-    torch.manual_seed(6)
-    cfg = make_config("tiny", n_skills=4)
-    model = PolicyNet(type(cfg)(**{**cfg.to_dict(), "features": 3})).eval()
-    with torch.no_grad():
-        for p in model.parameters():
-            p.add_(0.3 * torch.randn_like(p))
-    wide = widen_features(model, 4)
-    assert wide.cfg.features == 4
-    assert feature_layout(4, 4).startswith("matap-features/4 ")
-    insts = _instances3(10)
-    for greedy in (True, False):
-        a = construct(model, insts, greedy=greedy, nondelay=nondelay, seed=3).plans()
-        b = construct(wide, insts, greedy=greedy, nondelay=nondelay, seed=3).plans()
-        assert _seqs(a) == _seqs(b)

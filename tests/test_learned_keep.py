@@ -91,11 +91,11 @@ def test_keep_sets_match_the_numpy_oracle(seed: int, tickets: int, objective: st
 def test_replay_order_rejects_a_task_outside_the_nondelay_set() -> None:
     inst = _instance(3, 5)
     order = _random_order(inst, 3)
-    sets, _, _ = replay_order(inst, order)
+    sets, _ = replay_order(inst, order, "cmax")
     i = next(i for i, s in enumerate(sets) if len(s) < len(set(order[i:])))
     bad = next(t for t in order[i:] if t not in sets[i])
     with pytest.raises(ValueError, match="non-delay set"):
-        replay_order(inst, order[:i] + [bad] + [t for t in order[i:] if t != bad])
+        replay_order(inst, order[:i] + [bad] + [t for t in order[i:] if t != bad], "cmax")
 
 
 def test_a_rule_entry_replays_in_its_rules_order() -> None:
