@@ -267,7 +267,7 @@ def _execute(groups: list[Group], workers: int) -> Iterator[list[dict[str, Any]]
         for g in groups:
             yield run_group(g)
         return
-    from .runner import pool_map
+    from matap.pool import pool_map
 
     yield from pool_map(run_group, [(g,) for g in groups], workers)
 
@@ -425,8 +425,9 @@ def _best_known(path: Path, sets: dict[str, dict[str, Path]], methods: dict[str,
                 for r in store.rows.values() if r["seed"] == str(seed)}
         todo = [(name, str(p), obj, var) for files in sets.values() for name, p in files.items()
                 for obj in methods for var in VARIANCES if (name, obj, var) not in have]
+        from matap.pool import pool_map
+
         from .runner import _bar as bar_of
-        from .runner import pool_map
 
         bar = bar_of(len(todo), 0, "best known", progress)
         args = [(p, obj, var, seed) for _, p, obj, var in todo]

@@ -29,6 +29,7 @@ from __future__ import annotations
 import torch
 
 from matap.instance import Instance
+from matap.plan import Plan
 
 from .env import BatchedEnv
 from .rollout import nondelay_set
@@ -39,6 +40,17 @@ def replay_order(inst: Instance, order: list[int], objective: str
     """Replay ``order`` (non-delay, ``join`` agents): the non-delay set of each step and the
     ``objective`` of the plan it builds. Raises ValueError where a task of ``order`` is not in
     its step's non-delay set."""
+    env, sets = _replay(inst, order)
+    return sets, float(env.objective(objective)[0])
+
+
+def order_plan(inst: Instance, order: list[int]) -> Plan:
+    """The plan ``order`` builds (non-delay, ``join`` agents; ValueError as
+    :func:`replay_order`)."""
+    return _replay(inst, order)[0].plans()[0]
+
+
+def _replay(inst: Instance, order: list[int]) -> tuple[BatchedEnv, list[list[int]]]:
     env = BatchedEnv([inst], safe=True)
     sets = []
     for i, t in enumerate(order):
@@ -50,7 +62,7 @@ def replay_order(inst: Instance, order: list[int], objective: str
         env.step(tt, env.join_agents(tt))
     if not bool(env.done.all()):
         raise ValueError(f"order: {len(order)} tasks, the instance has {inst.n_tasks}")
-    return sets, float(env.objective(objective)[0])
+    return env, sets
 
 
 def completions(inst: Instance, order: list[int], pairs: list[tuple[int, int]],

@@ -102,7 +102,8 @@ def stage_dir(out: Path, i: int, stage: Stage) -> Path:
 def stage_argv(objective: str, out: Path, i: int, plan: list[Stage],
                extra: list[str]) -> list[str]:
     """The ``matap train`` arguments of stage ``i`` of ``plan`` (``extra``: ``--device``,
-    ``--no-progress`` passed through; ``--resume`` where the stage has a ``last.pt``)."""
+    ``--no-progress``, ``--teacher-workers`` passed through; ``--resume`` where the stage has
+    a ``last.pt``)."""
     st = plan[i]
     d = stage_dir(out, i, st)
     argv = ["train", "--objective", objective, "--out", str(d), *st.flags]

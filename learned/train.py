@@ -151,6 +151,8 @@ class TrainConfig:
     pg_samples: int = 8  # samples per instance (their mean is the instance's baseline)
     pg_windows: int = 3  # decoding windows per sample and step (0: every step of it)
     keep_sets: bool = False  # imitation targets: the keeping set of each step (learned/keep.py)
+    improve_passes: int = 0  # > 0: improve each teacher entry's order (keep.improve_order)
+    teacher_workers: int = 1  # processes computing teacher data (same entries for any number)
 
 
 # ---------------------------------------------------------------------------------- teachers
@@ -739,16 +741,145 @@ def widen_features(model: PolicyNet, version: int) -> PolicyNet:
     return new
 
 
+def teacher_entries(model: PolicyNet | None, seeds: list[int], cfg: TrainConfig,
+                    progress: bool = False):
+    """The entries of ``cfg.teacher`` for ``seeds``, one per seed (``model``: the ``--init``
+    policy of :data:`POLICY_TEACHERS`, unused by the others). A sample-nd entry depends on the
+    first seed of its chunk of 16 (its sampling seed), every other entry on its seed alone."""
+    from tqdm import tqdm
+
+    if cfg.teacher == "sample-nd":
+        yield from sample_teacher(model, seeds, cfg, progress)
+        return
+    if cfg.teacher == "lookahead-nd":
+        yield from lookahead_teacher(model, seeds, cfg, progress)
+        return
+    for s in tqdm(seeds, desc="teacher", disable=not progress):
+        inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
+        extra: dict = {}
+        if cfg.teacher == "best-nd":
+            plan, val, follow = teacher_plan_nd(inst, cfg.objective)
+            extra = {"follow": follow}
+        elif cfg.teacher == "opt-nd":
+            plan, val, extra = teacher_plan_opt_nd(inst, cfg.objective)
+        else:
+            plan, val = teacher_plan(inst, cfg.objective, cfg.teacher, cfg.teacher_time, s)
+        yield {"seed": s, "value": val, "fcfs": fcfs_value(inst, cfg.objective),
+               "sequences": [list(map(int, q)) for q in plan.sequences], **extra}
+
+
+def improve_entry(inst: Instance, d: dict, objective: str, passes: int,
+                  model: PolicyNet | None = None) -> dict:
+    """Teacher entry ``d`` with its non-delay order (:func:`teacher_order`) improved by
+    :func:`matap.learned.keep.improve_order` (at most ``passes`` steepest-descent passes over
+    one-task deviations): where that beats ``d["value"]``, the entry gets the new plan, its
+    ``value`` (the evaluator's), its ``order``, ``teacher_value`` (the old value) and, with
+    ``model``, ``focus`` (:func:`matap.learned.lookahead.deviations`: where ``model``'s greedy
+    choice leaves the new order; without one the old ``focus`` is dropped), and loses
+    ``follow``/``complete``. Every entry returned carries ``improved`` (the passes that
+    improved, 0 where it is unchanged: no order to follow, an order that leaves the non-delay
+    set, or no better deviation). Deterministic."""
+    from .keep import improve_order, order_plan
+
+    same = {**d, "improved": 0}
+    if passes <= 0 or (d.get("order") is None and d.get("follow") is None):
+        return same
+    try:
+        order = teacher_order(inst, d)
+    except ValueError:
+        return same
+    new, value, k = improve_order(inst, order, objective, passes=passes)
+    if k == 0 or value >= float(d["value"]) - 1e-9:
+        return same
+    plan = order_plan(inst, new)
+    e = {key: v for key, v in d.items() if key not in ("follow", "complete", "focus")}
+    e.update({"value": evaluate(inst, plan).objective(objective), "teacher_value": d["value"],
+              "sequences": [list(map(int, q)) for q in plan.sequences], "order": new,
+              "improved": k})
+    if model is not None:
+        from .lookahead import deviations
+
+        e["focus"] = deviations(model, inst, new)
+    return e
+
+
+_TEACHER_MODELS: dict[tuple, PolicyNet] = {}
+
+
+def _teacher_model(cfg: TrainConfig) -> PolicyNet:
+    """The ``--init`` checkpoint as it ships (loaded once per process and file version)."""
+    st = Path(cfg.init).stat()
+    key = (str(Path(cfg.init).resolve()), st.st_mtime_ns, st.st_size, cfg.device)
+    if key not in _TEACHER_MODELS:
+        _TEACHER_MODELS[key] = load_model(cfg.init, cfg.device)[0]
+    return _TEACHER_MODELS[key]
+
+
+def _teacher_job(cfg: TrainConfig, seeds: list[int]) -> list[dict]:
+    model = _teacher_model(cfg) if cfg.teacher in POLICY_TEACHERS else None
+    return list(teacher_entries(model, seeds, cfg))
+
+
+def _improve_job(cfg: TrainConfig, d: dict) -> list[dict]:
+    inst = make_instances([d["seed"]], cfg.tickets, cfg.agents, cfg.profile)[0]
+    model = _teacher_model(cfg) if cfg.init else None
+    return [improve_entry(inst, d, cfg.objective, cfg.improve_passes, model)]
+
+
+def _pool_job(name: str, cfg: dict, item) -> list[dict]:
+    """One job in a pool worker: one thread, on the CPU."""
+    torch.set_num_threads(1)
+    return globals()[name](TrainConfig(**{**cfg, "device": "cpu"}), item)
+
+
+def _entry_jobs(name: str, cfg: TrainConfig, items: list, desc: str, progress: bool):
+    """The entries of ``name(cfg, item)`` (``_teacher_job``, ``_improve_job``) for every
+    item, in this process (``cfg.teacher_workers`` 1) or in that many worker processes
+    (:func:`matap.pool.pool_map`, entries in completion order; one thread each, on the CPU).
+    Each entry depends on its item alone, so any number of workers gives the same entries."""
+    from tqdm import tqdm
+
+    if not items:
+        return
+    bar = tqdm(total=len(items), desc=desc, disable=not progress)
+    if cfg.teacher_workers <= 1:
+        results = (globals()[name](cfg, x) for x in items)
+    else:
+        from matap.pool import pool_map
+
+        c = asdict(cfg)
+        results = pool_map(_pool_job, [(name, c, x) for x in items], cfg.teacher_workers)
+    for res in results:
+        bar.update(1)
+        yield from res
+    bar.close()
+
+
 # ---------------------------------------------------------------------------------- driver
 def _by_seed(path: Path) -> dict[int, dict]:
-    """The entries of a run folder's JSON-lines cache (``teacher.jsonl``, ``keep.jsonl``) by
-    seed (the last one of a seed wins); {} when there is none."""
+    """The entries of a run folder's JSON-lines cache (``teacher.jsonl``, ``improved.jsonl``,
+    ``keep.jsonl``) by seed (the last one of a seed wins); {} when there is none. A torn last
+    line (a run killed while writing it) is dropped and cut off the file, so that entry is
+    computed again; a bad line before it is an error (one line, the file and line named)."""
     out: dict[int, dict] = {}
-    if path.exists():
-        for line in path.read_text().splitlines():
-            if line.strip():
-                d = json.loads(line)
-                out[d["seed"]] = d
+    if not path.exists():
+        return out
+    text = path.read_text()
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            d = json.loads(line)
+        except json.JSONDecodeError:
+            if i == len(lines) - 1 and not text.endswith("\n"):  # torn by a kill
+                path.write_text(text[: len(text) - len(line)])
+                break
+            from matap.errors import MatapInputError
+
+            raise MatapInputError(f"{path}: line {i + 1} is not JSON (a damaged cache: "
+                                  f"delete the file to recompute it)") from None
+        out[d["seed"]] = d
     return out
 
 
@@ -806,33 +937,14 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
     done = _by_seed(data_path)
     seeds = [TRAIN_SEED0 + i for i in range(cfg.instances)]
     todo = [s for s in seeds if s not in done]
-    if todo and cfg.teacher in POLICY_TEACHERS:
+    if todo:
         t0 = time.perf_counter()
+        chunk = 16 if cfg.teacher == "sample-nd" else 1  # sample-nd draws per chunk of 16
         with data_path.open("a") as f:
-            teacher_model = load_model(cfg.init, dev)[0]  # the init checkpoint, as it ships
-            make = sample_teacher if cfg.teacher == "sample-nd" else lookahead_teacher
-            for d in make(teacher_model, todo, cfg, progress):
+            for d in _entry_jobs("_teacher_job", cfg, [todo[i : i + chunk] for i in
+                                                       range(0, len(todo), chunk)],
+                                 "teacher", progress):
                 done[d["seed"]] = d
-                f.write(json.dumps(d) + "\n")
-                f.flush()
-        state["teacher_s"] = state.get("teacher_s", 0.0) + time.perf_counter() - t0
-    elif todo:
-        t0 = time.perf_counter()
-        with data_path.open("a") as f:
-            for s in tqdm(todo, desc="teacher", disable=not progress):
-                inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
-                extra: dict = {}
-                if cfg.teacher == "best-nd":
-                    plan, val, follow = teacher_plan_nd(inst, cfg.objective)
-                    extra = {"follow": follow}
-                elif cfg.teacher == "opt-nd":
-                    plan, val, extra = teacher_plan_opt_nd(inst, cfg.objective)
-                else:
-                    plan, val = teacher_plan(inst, cfg.objective, cfg.teacher,
-                                             cfg.teacher_time, s)
-                d = {"seed": s, "value": val, "fcfs": fcfs_value(inst, cfg.objective),
-                     "sequences": [list(map(int, q)) for q in plan.sequences], **extra}
-                done[s] = d
                 f.write(json.dumps(d) + "\n")
                 f.flush()
         state["teacher_s"] = state.get("teacher_s", 0.0) + time.perf_counter() - t0
@@ -840,6 +952,21 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
     if data:
         tchg = 100 * np.mean([d["value"] / d["fcfs"] - 1 for d in data])
         log(f"teacher {cfg.teacher}: mean change vs FCFS {tchg:.2f}% on {len(data)} instances")
+    if cfg.improve_passes > 0 and data:  # cached like the teacher data, in improved.jsonl
+        imp_path = out / "improved.jsonl"
+        imp = _by_seed(imp_path)
+        t0 = time.perf_counter()
+        with imp_path.open("a") as f:
+            for d in _entry_jobs("_improve_job", cfg, [d for d in data if d["seed"] not in imp],
+                                 "improve", progress):
+                imp[d["seed"]] = d
+                f.write(json.dumps(d) + "\n")
+                f.flush()
+        state["teacher_s"] = state.get("teacher_s", 0.0) + time.perf_counter() - t0
+        data = [imp[d["seed"]] for d in data]
+        ichg = 100 * np.mean([d["value"] / d["fcfs"] - 1 for d in data])
+        log(f"improved: {sum(d['improved'] > 0 for d in data)} of {len(data)} entries; mean "
+            f"change vs FCFS {ichg:.2f}%")
     inst_cache: dict[int, Instance] = {}
 
     def inst_of(seed: int) -> Instance:

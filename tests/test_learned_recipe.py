@@ -141,3 +141,19 @@ def test_a_recipe_refuses_other_training_flags(extra, named, tmp_path, capsys) -
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and named in err and "Traceback" not in err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_recipe_passes_teacher_workers_through_to_every_stage(tmp_path, monkeypatch) -> None:
+    """--teacher-workers changes no entry (tests/test_learned_improve.py), so a recipe takes
+    it and hands it to each stage's command; 0 workers is one line, exit 2."""
+    seen = {}
+
+    def fake_run(objective, out, *, run_stage, extra=None, ship=None, **kw):
+        seen["extra"] = list(extra or [])
+        return []
+
+    monkeypatch.setattr(recipe, "run", fake_run)
+    argv = ["train", "--recipe", "shipped", "--objective", "cmax", "--out", str(tmp_path / "r")]
+    assert main([*argv, "--teacher-workers", "2"]) == 0
+    assert seen["extra"] == ["--teacher-workers", "2"]
+    assert main([*argv, "--teacher-workers", "0"]) == 2

@@ -31,3 +31,22 @@ def test_entries_are_grouped_by_shape_and_filtered_by_index(tmp_path, capsys) ->
     assert "| 40 | 8/8/3/2 | 1 | -14.00 % | -20.00 % | 4.00 |" in capsys.readouterr().out
     assert teacher_data.main([str(tmp_path), "--index", "4"]) == 2
     assert teacher_data.main([str(tmp_path / "none")]) == 2
+
+
+def test_improved_entries_get_their_own_columns(tmp_path, capsys) -> None:
+    from matap.learned.train import TRAIN_SEED0
+
+    A = {"DR": 8, "HW": 8, "WR": 3, "WS": 2}
+    (tmp_path / "config.json").write_text(json.dumps({"tickets": 40, "agents": A}))
+    entries = [{"seed": TRAIN_SEED0 + i, "fcfs": 100.0, "greedy": 90.0, "value": 80.0}
+               for i in range(2)]
+    (tmp_path / "teacher.jsonl").write_text("".join(json.dumps(d) + "\n" for d in entries))
+    assert teacher_data.main([str(tmp_path)]) == 0
+    assert "improved" not in capsys.readouterr().out  # no improved.jsonl: no such column
+    imp = [dict(entries[0], value=70.0, improved=2), dict(entries[1], improved=0)]
+    (tmp_path / "improved.jsonl").write_text("".join(json.dumps(d) + "\n" for d in imp))
+    (r,) = teacher_data.summarise(tmp_path)
+    assert r["improved"] == pytest.approx(-25.0) and r["n_improved"] == 1
+    assert teacher_data.main([str(tmp_path)]) == 0
+    assert "| 40 | 8/8/3/2 | 2 | -10.00 % | -20.00 % | 0.00 | -25.00 % | 1 |" in \
+        capsys.readouterr().out

@@ -4,7 +4,9 @@ For a ``matap train`` run folder with ``--teacher lookahead-nd`` (its ``config.j
 ``teacher.jsonl``, whose entries carry ``fcfs``, ``greedy``: the starting policy's greedy plan,
 ``value``: the lookahead's plan, and ``focus``: the steps it changed), per (tickets, agents)
 shape (:func:`matap.learned.train.shape_of`): the number of instances, the mean change against
-FCFS of the greedy and of the lookahead plans, and the mean number of changed steps.
+FCFS of the greedy and of the lookahead plans, and the mean number of changed steps; with an
+``improved.jsonl`` (``--improve-passes``) also the mean change of the improved entries and how
+many of them the improvement changed.
 ``--index LO:HI`` keeps the instances ``TRAIN_SEED0 + LO`` .. ``TRAIN_SEED0 + HI - 1`` only
 (e.g. the entries one teacher added to a joined file).
 
@@ -24,9 +26,10 @@ import numpy as np
 
 def summarise(run: Path, lo: int = 0, hi: int | None = None) -> list[dict]:
     """One row per shape of the run's curriculum that has entries in ``[lo, hi)``."""
-    from matap.learned.train import TRAIN_SEED0, shape_of
+    from matap.learned.train import TRAIN_SEED0, _by_seed, shape_of
 
     cfg = json.loads((run / "config.json").read_text())
+    improved = _by_seed(run / "improved.jsonl")
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for line in (run / "teacher.jsonl").read_text().splitlines():
         if not line.strip():
@@ -45,6 +48,10 @@ def summarise(run: Path, lo: int = 0, hi: int | None = None) -> list[dict]:
                      "greedy": float(100 * np.mean(np.array([d["greedy"] for d in ds]) / f - 1)),
                      "lookahead": float(100 * np.mean(np.array([d["value"] for d in ds]) / f - 1)),
                      "focus": float(np.mean([len(d.get("focus") or []) for d in ds]))})
+        imp = [improved[d["seed"]] for d in ds if d["seed"] in improved]
+        if len(imp) == len(ds):
+            rows[-1]["improved"] = float(100 * np.mean([e["value"] / e["fcfs"] - 1 for e in imp]))
+            rows[-1]["n_improved"] = sum(e.get("improved", 0) > 0 for e in imp)
     return rows
 
 
@@ -66,11 +73,15 @@ def main(argv: list[str] | None = None) -> int:
         if not (run / name).is_file():
             print(f"{run}: no {name} (not a matap train run folder)", file=sys.stderr)
             return 2
-    print("| tickets | agents | instances | greedy vs FCFS | lookahead vs FCFS | changed steps |")
-    print("| ---: | --- | ---: | ---: | ---: | ---: |")
-    for r in summarise(run, lo, hi):
+    rows = summarise(run, lo, hi)
+    imp = bool(rows) and all("improved" in r for r in rows)
+    print("| tickets | agents | instances | greedy vs FCFS | lookahead vs FCFS | changed steps |"
+          + (" improved vs FCFS | entries improved |" if imp else ""))
+    print("| ---: | --- | ---: | ---: | ---: | ---: |" + (" ---: | ---: |" if imp else ""))
+    for r in rows:
         print(f"| {r['tickets']} | {r['agents']} | {r['n']} | {r['greedy']:+.2f} % | "
-              f"{r['lookahead']:+.2f} % | {r['focus']:.2f} |")
+              f"{r['lookahead']:+.2f} % | {r['focus']:.2f} |"
+              + (f" {r['improved']:+.2f} % | {r['n_improved']} |" if imp else ""))
     return 0
 
 

@@ -78,6 +78,14 @@ def add_arguments(p) -> None:
                         "task after which the teacher's order still reaches the teacher's "
                         "value (learned/keep.py; needs --nondelay --follow; cached in the run "
                         "folder's keep.jsonl)")
+    p.add_argument("--improve-passes", type=int, default=0,
+                   help="improve each teacher entry's non-delay order by up to N steepest-descent "
+                        "passes over one-task deviations (learned/keep.py improve_order; needs "
+                        "--nondelay --follow; cached in the run folder's improved.jsonl; "
+                        "default 0: none)")
+    p.add_argument("--teacher-workers", type=int, default=1,
+                   help="processes computing the teacher data and its improvement (one thread "
+                        "each, on the CPU; the same entries for any number; default 1)")
     p.add_argument("--polish-time", type=float, default=0.0,
                    help="seconds of ls on each round's best sample (0: none)")
     p.add_argument("--round-steps", type=int, default=2)
@@ -109,7 +117,7 @@ def add_arguments(p) -> None:
 
 
 #: the flags a --recipe run takes (every other flag is fixed by the recipe's stages)
-RECIPE_FLAGS = ("objective", "out", "ship", "recipe", "device", "no_progress")
+RECIPE_FLAGS = ("objective", "out", "ship", "recipe", "device", "no_progress", "teacher_workers")
 
 
 def _run_recipe(args) -> int:
@@ -136,8 +144,11 @@ def _run_recipe(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise MatapInputError(f"--out: {args.out} is a file (train writes a run folder)")
+    if args.teacher_workers < 1:
+        raise MatapInputError(f"--teacher-workers: must be >= 1, got {args.teacher_workers}")
     extra = (["--device", args.device] if args.device else []) \
-        + (["--no-progress"] if args.no_progress else [])
+        + (["--no-progress"] if args.no_progress else []) \
+        + (["--teacher-workers", str(args.teacher_workers)] if args.teacher_workers > 1 else [])
 
     def run_stage(argv: list[str]):
         stage = parser.parse_args(argv)
@@ -187,6 +198,12 @@ def run(args) -> int:
     nonneg_int("--self-rounds", args.self_rounds)
     nonneg_int("--lookahead-width", args.lookahead_width)
     nonneg_int("--lookahead-passes", args.lookahead_passes)
+    nonneg_int("--improve-passes", args.improve_passes)
+    if args.teacher_workers < 1:
+        raise MatapInputError(f"--teacher-workers: must be >= 1, got {args.teacher_workers}")
+    if args.improve_passes and not (args.nondelay and args.follow):
+        raise MatapInputError("--improve-passes: needs --nondelay and --follow (it improves the "
+                              "teacher's non-delay order)")
     if args.keep_sets and not (args.nondelay and args.follow):
         raise MatapInputError("--keep-sets: needs --nondelay and --follow (the sets are "
                               "computed along the teacher's non-delay order)")
@@ -272,7 +289,8 @@ def run(args) -> int:
         lookahead_width=args.lookahead_width, lookahead_passes=args.lookahead_passes,
         focus=args.focus, focus_weight=args.focus_weight, pg_steps=args.pg_steps,
         pg_instances=args.pg_instances, pg_samples=args.pg_samples, pg_windows=args.pg_windows,
-        keep_sets=args.keep_sets,
+        keep_sets=args.keep_sets, improve_passes=args.improve_passes,
+        teacher_workers=args.teacher_workers,
     )
     command = getattr(args, "stage_command", None) or (
         ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py"))
