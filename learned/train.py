@@ -778,10 +778,10 @@ def improve_entry(inst: Instance, d: dict, objective: str, passes: int,
     choice leaves the new order; without one the old ``focus`` is dropped), and loses
     ``follow``/``complete``. Every entry returned carries ``improved`` (the passes that
     improved, 0 where it is unchanged: no order to follow, an order that leaves the non-delay
-    set, or no better deviation). Deterministic."""
+    set, or no better deviation) and ``improve_passes`` (``passes``). Deterministic."""
     from .keep import improve_order, order_plan
 
-    same = {**d, "improved": 0}
+    same = {**d, "improved": 0, "improve_passes": passes}
     if passes <= 0 or (d.get("order") is None and d.get("follow") is None):
         return same
     try:
@@ -795,7 +795,7 @@ def improve_entry(inst: Instance, d: dict, objective: str, passes: int,
     e = {key: v for key, v in d.items() if key not in ("follow", "complete", "focus")}
     e.update({"value": evaluate(inst, plan).objective(objective), "teacher_value": d["value"],
               "sequences": [list(map(int, q)) for q in plan.sequences], "order": new,
-              "improved": k})
+              "improved": k, "improve_passes": passes})
     if model is not None:
         from .lookahead import deviations
 
@@ -953,8 +953,9 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         tchg = 100 * np.mean([d["value"] / d["fcfs"] - 1 for d in data])
         log(f"teacher {cfg.teacher}: mean change vs FCFS {tchg:.2f}% on {len(data)} instances")
     if cfg.improve_passes > 0 and data:  # cached like the teacher data, in improved.jsonl
-        imp_path = out / "improved.jsonl"
-        imp = _by_seed(imp_path)
+        imp_path = out / "improved.jsonl"  # an entry of another --improve-passes is redone
+        imp = {s: e for s, e in _by_seed(imp_path).items()
+               if e.get("improve_passes") == cfg.improve_passes}
         t0 = time.perf_counter()
         with imp_path.open("a") as f:
             for d in _entry_jobs("_improve_job", cfg, [d for d in data if d["seed"] not in imp],

@@ -63,8 +63,9 @@ def _rule_entry(inst, seed: int, objective: str) -> dict:
 
 def _check(inst, d: dict, e: dict, objective: str, passes: int) -> None:
     assert e["value"] <= d["value"] + 1e-9
+    assert e["improve_passes"] == passes
     if e["improved"] == 0:
-        assert {k: v for k, v in e.items() if k != "improved"} == d
+        assert {k: v for k, v in e.items() if k not in ("improved", "improve_passes")} == d
         return
     assert 1 <= e["improved"] <= passes and e["value"] < d["value"] - 1e-9
     assert e["teacher_value"] == d["value"] and "follow" not in e and "focus" not in e
@@ -95,16 +96,18 @@ def test_random_orders_are_improved_and_entries_without_an_order_are_not() -> No
         e = improve_entry(inst, d, "cmax", 2)
         _check(inst, d, e, "cmax", 2)
         improved += e["improved"] > 0
-        assert improve_entry(inst, d, "cmax", 0) == {**d, "improved": 0}
+        assert improve_entry(inst, d, "cmax", 0) == {**d, "improved": 0, "improve_passes": 0}
         no_order = {k: v for k, v in d.items() if k != "order"}  # e.g. an ls plan
-        assert improve_entry(inst, no_order, "cmax", 2) == {**no_order, "improved": 0}
+        assert improve_entry(inst, no_order, "cmax", 2) == {**no_order, "improved": 0,
+                                                            "improve_passes": 2}
     assert improved >= 3  # the improving branch is what the checks above exercise
 
 
 def _run(path, workers: int, **kw) -> None:
+    kw = {"improve_passes": 2, **kw}
     cfg = TrainConfig(objective="cmax", model="tiny", tickets=[5, 3], agents=AG,
                       teacher="best-nd", instances=6, epochs=1, batch=3, val=2, val_every=2,
-                      threads=1, nondelay=True, follow=True, improve_passes=2,
+                      threads=1, nondelay=True, follow=True,
                       teacher_workers=workers, model_overrides={"features": 3, "agents": "join"},
                       **kw)
     train(cfg, path, progress=False, log=lambda *_: None)
@@ -125,6 +128,10 @@ def test_two_teacher_workers_write_the_entries_of_one_and_a_rerun_reuses_them(tm
     before = {n: (tmp_path / "two" / n).read_text() for n in ("teacher.jsonl", "improved.jsonl")}
     _run(tmp_path / "two", 2, keep_sets=True)  # a rerun computes nothing again
     assert all((tmp_path / "two" / n).read_text() == t for n, t in before.items())
+    _run(tmp_path / "one", 1, improve_passes=1)  # another number of passes: improved again
+    again = _by_seed(tmp_path / "one" / "improved.jsonl")
+    assert sorted(again) == sorted(teacher) and all(e["improve_passes"] == 1
+                                                    for e in again.values())
 
 
 def test_a_torn_last_cache_line_is_dropped_and_a_bad_one_before_it_is_an_error(tmp_path
