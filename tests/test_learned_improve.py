@@ -163,3 +163,19 @@ def test_bad_improve_and_worker_flags_are_one_line_and_exit_2(tmp_path, capsys, 
     err = capsys.readouterr().err
     assert flag in err and "Traceback" not in err and err.count("\n") == 1
     assert not (tmp_path / "r").exists()
+
+
+def test_a_damaged_teacher_cache_is_one_line_and_exit_2_and_kept(tmp_path, capsys) -> None:
+    from matap.cli import main
+
+    run = tmp_path / "r"
+    run.mkdir()
+    bad = '{"seed": 1\n{"seed": 2}\n'
+    (run / "teacher.jsonl").write_text(bad)
+    argv = ["train", "--objective", "cmax", "--model", "tiny", "--tickets", "4", "--agents",
+            "DR=2,HW=2,WR=1,WS=1", "--instances", "2", "--epochs", "1", "--val", "1",
+            "--threads", "1", "--no-progress", "--teacher", "best-nd", "--out", str(run)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "teacher.jsonl: line 1" in err and "Traceback" not in err and err.count("\n") == 1
+    assert (run / "teacher.jsonl").read_text() == bad  # nothing lost
