@@ -826,14 +826,14 @@ def _improve_job(cfg: TrainConfig, d: dict) -> list[dict]:
     return [improve_entry(inst, d, cfg.objective, cfg.improve_passes, model)]
 
 
-def _pool_job(name: str, cfg: dict, item) -> list[dict]:
+def _pool_job(job, cfg: dict, item) -> list[dict]:
     """One job in a pool worker: one thread, on the CPU."""
     torch.set_num_threads(1)
-    return globals()[name](TrainConfig(**{**cfg, "device": "cpu"}), item)
+    return job(TrainConfig(**{**cfg, "device": "cpu"}), item)
 
 
-def _entry_jobs(name: str, cfg: TrainConfig, items: list, desc: str, progress: bool):
-    """The entries of ``name(cfg, item)`` (``_teacher_job``, ``_improve_job``) for every
+def _entry_jobs(job, cfg: TrainConfig, items: list, desc: str, progress: bool):
+    """The entries of ``job(cfg, item)`` (:func:`_teacher_job`, :func:`_improve_job`) for every
     item, in this process (``cfg.teacher_workers`` 1) or in that many worker processes
     (:func:`matap.pool.pool_map`, entries in completion order; one thread each, on the CPU).
     Each entry depends on its item alone, so any number of workers gives the same entries."""
@@ -843,12 +843,12 @@ def _entry_jobs(name: str, cfg: TrainConfig, items: list, desc: str, progress: b
         return
     bar = tqdm(total=len(items), desc=desc, disable=not progress)
     if cfg.teacher_workers <= 1:
-        results = (globals()[name](cfg, x) for x in items)
+        results = (job(cfg, x) for x in items)
     else:
         from matap.pool import pool_map
 
         c = asdict(cfg)
-        results = pool_map(_pool_job, [(name, c, x) for x in items], cfg.teacher_workers)
+        results = pool_map(_pool_job, [(job, c, x) for x in items], cfg.teacher_workers)
     for res in results:
         bar.update(1)
         yield from res
@@ -941,7 +941,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         t0 = time.perf_counter()
         chunk = 16 if cfg.teacher == "sample-nd" else 1  # sample-nd draws per chunk of 16
         with data_path.open("a") as f:
-            for d in _entry_jobs("_teacher_job", cfg, [todo[i : i + chunk] for i in
+            for d in _entry_jobs(_teacher_job, cfg, [todo[i : i + chunk] for i in
                                                        range(0, len(todo), chunk)],
                                  "teacher", progress):
                 done[d["seed"]] = d
@@ -958,7 +958,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
                if e.get("improve_passes") == cfg.improve_passes}
         t0 = time.perf_counter()
         with imp_path.open("a") as f:
-            for d in _entry_jobs("_improve_job", cfg, [d for d in data if d["seed"] not in imp],
+            for d in _entry_jobs(_improve_job, cfg, [d for d in data if d["seed"] not in imp],
                                  "improve", progress):
                 imp[d["seed"]] = d
                 f.write(json.dumps(d) + "\n")

@@ -179,3 +179,18 @@ def test_a_damaged_teacher_cache_is_one_line_and_exit_2_and_kept(tmp_path, capsy
     err = capsys.readouterr().err
     assert "teacher.jsonl: line 1" in err and "Traceback" not in err and err.count("\n") == 1
     assert (run / "teacher.jsonl").read_text() == bad  # nothing lost
+
+
+def test_fit_check_scores_a_runs_checkpoint_on_its_own_plans(tmp_path, capsys) -> None:
+    from matap.bench.studies import fit_check
+    from matap.learned.train import load_model
+
+    _run(tmp_path / "r", 1)
+    cfg, insts, ents = fit_check.entries(tmp_path / "r")
+    assert ents and all(e["order"] for e in ents)  # the first shape, 5 tickets, with orders
+    assert all(i.n_tasks == len(e["order"]) for i, e in zip(insts, ents, strict=True))
+    r = fit_check.fit(load_model(tmp_path / "r" / "last.pt")[0], insts, ents, "cmax", True)
+    assert 0.0 <= r["teacher_forced"] <= 1.0 and 0.0 <= r["deviations"] <= len(ents[0]["order"])
+    assert fit_check.main([str(tmp_path / "r"), str(tmp_path / "r" / "last.pt")]) == 0
+    assert "greedy" in capsys.readouterr().out
+    assert fit_check.main([str(tmp_path / "none"), "x.pt"]) == 2
