@@ -14,6 +14,7 @@ come back with the result and are written here.
 
 from __future__ import annotations
 
+import math
 import time
 import traceback
 from collections.abc import Iterable, Iterator
@@ -104,34 +105,107 @@ def result_row(job: Job, inst: Instance, res) -> tuple[dict[str, Any], dict | No
     return row, plan_doc
 
 
-def _valid_row(row: dict[str, str]) -> bool:
-    """A stored row is complete: a known status and a time (or an error)."""
-    if row.get("status") not in ("optimal", "feasible", "infeasible", "unknown", "error"):
-        return False
+REL_TOL = 1e-6
+"""Relative tolerance (of ``max(1, |a|, |b|)``) within which a stored value agrees with its
+re-scored plan, and an ``optimal`` row's bound with its value (the solvers call a value
+optimal within 1e-6 of their bound)."""
+
+
+def _number(text: str | None) -> float | None:
+    """A stored number: None for an empty cell; raises ValueError unless finite."""
+    if text in (None, ""):
+        return None
+    v = float(text)  # ValueError: not a number
+    if not math.isfinite(v):
+        raise ValueError(f"not a finite number: {text!r}")
+    return v
+
+
+def _close(a: float, b: float, tol: float = REL_TOL) -> bool:
+    return abs(a - b) <= tol * max(1.0, abs(a), abs(b))
+
+
+def row_problem(row: dict[str, str]) -> str | None:
+    """Why a stored row cannot be trusted without its plan, or None when it can.
+
+    A row is consistent when its status is known; its time parses (or it has an error); its
+    ``value`` and ``bound`` are empty or finite numbers, the value >= 0 (every time of an
+    instance is); a bound is not above the value (every objective is minimised) and equals it
+    (within twice :data:`REL_TOL`) when the status is ``optimal``.
+    """
+    status = row.get("status")
+    if status not in ("optimal", "feasible", "infeasible", "unknown", "error"):
+        return f"status {status!r} is not a status"
     try:
-        float(row.get("time_s") or "nan")
-    except ValueError:
-        return False
-    return row.get("time_s") not in (None, "") or bool(row.get("error"))
+        time_s = _number(row.get("time_s"))
+        value = _number(row.get("value"))
+        bound = _number(row.get("bound"))
+    except ValueError as e:
+        return str(e)
+    if time_s is None and not row.get("error"):
+        return "no time and no error"
+    if value is None:
+        return None
+    if value < 0:
+        return f"value {row['value']} is negative"
+    if bound is not None and bound > value and not _close(bound, value):
+        return f"bound {row['bound']} is above value {row['value']}"
+    if status == "optimal" and bound is not None and not _close(bound, value, 2 * REL_TOL):
+        return f"status optimal but bound {row['bound']} != value {row['value']}"
+    return None
+
+
+def _valid_row(row: dict[str, str]) -> bool:
+    """A stored row is complete and consistent (:func:`row_problem`); else it is dropped and its
+    job computed again."""
+    return row_problem(row) is None
+
+
+def plan_problem(row: dict[str, str], inst: Instance, path: Path) -> str | None:
+    """Why the stored plan ``path`` does not back the stored ``row`` of instance ``inst``, or
+    None when it does (or when the row has no value, or the plan file is missing: plans may be
+    left out, e.g. of git, and such a row is kept as it is).
+
+    The plan backs the row when the file reads as a ``matap-plan/1`` document of this instance
+    (its ``instance`` name and its ``meta`` method and objective, where given, are the row's),
+    the evaluator (:func:`matap.plan.evaluate`) finds it feasible, and its objective equals the
+    row's value within :data:`REL_TOL`.
+    """
+    if row.get("value", "") == "" or not path.exists():
+        return None
+    from matap.jsonio import read_json
+    from matap.plan import Plan, evaluate
+
+    try:
+        doc = read_json(path)
+        if not isinstance(doc, dict):
+            return "the plan file is not a JSON object"
+        name = doc.get("instance")
+        if name is not None and name != inst.name:
+            return f"the plan is for instance {name!r}"
+        meta = doc.get("meta") if isinstance(doc.get("meta"), dict) else {}
+        for col in ("method", "objective"):
+            if meta.get(col) is not None and str(meta[col]) != row[col]:
+                return f"the plan's meta says {col} {meta[col]!r}"
+        plan = Plan.from_dict(doc, inst)
+        sch = evaluate(inst, plan)
+    except Exception as e:  # noqa: BLE001 - a damaged plan is a reason to recompute, not a crash
+        return f"the plan file cannot be read ({' '.join(str(e).split())[:200]})"
+    if not sch.feasible:
+        return f"the plan is infeasible ({sch.reason})"
+    scored = float(sch.objective(row["objective"]))
+    value = float(row["value"])
+    if not _close(scored, value):
+        return f"value {row['value']} but its plan scores {format(scored, '.12g')}"
+    return None
 
 
 def read_results(path: Path) -> list[dict[str, str]]:
-    """The complete rows of an existing ``results.csv`` (torn or damaged rows left out)."""
-    if not Path(path).exists():
-        return []
-    from .store import parse_line
+    """The complete, consistent rows of an existing ``results.csv`` (torn, damaged or
+    inconsistent rows left out; read as CSV, so quoted newlines are one row)."""
+    from .store import read_table
 
-    lines = Path(path).read_text(encoding="utf-8", errors="replace").splitlines()
-    header = (parse_line(lines[0]) if lines else None) or []
-    rows = []
-    for line in lines[1:]:
-        fields = parse_line(line)
-        if fields is None or len(fields) != len(header):
-            continue
-        r = dict(zip(header, fields, strict=True))
-        if ("end" not in r or r["end"] == "ok") and _valid_row(r):
-            rows.append(r)
-    return rows
+    return [r for r in read_table(path) if _valid_row(r)]
 
 
 def settings_of(job: Job) -> dict[str, str]:
@@ -202,6 +276,7 @@ class Runner:
                                   f"{e.strerror or e}") from None
         self.csv_path = self.store.path
         self.done = self.store.rows
+        self._verified: set[tuple[str, str, str]] = set()
         self._drop_redo_plans()
 
     def _drop_redo_plans(self) -> None:
@@ -246,6 +321,38 @@ class Runner:
             write_json(plan, self.plan_path(row))
         self.store.add(row)
 
+    def verify(self, jobs: Iterable[Job], instances: dict[str, Instance]) -> int:
+        """Re-score the stored rows of ``jobs`` before they are reused; returns how many were
+        dropped.
+
+        A stored row with a value is kept only when its plan backs it (:func:`plan_problem`:
+        the plan re-scored by the evaluator against ``instances[job.instance]`` gives the
+        stored value, for this instance, method and objective); a row whose plan file is
+        missing is kept (plans may be left out); rows without a value (``infeasible``,
+        ``unknown``, failures) are kept as they are. Dropped rows leave ``results.csv`` at once
+        (rewritten atomically), so their jobs run again; one warning line on stderr names the
+        first of them. Each row is checked once per runner.
+        """
+        bad: dict[tuple[str, str, str], str] = {}
+        for j in jobs:
+            row = self.done.get(j.key)
+            if row is None or j.key in self._verified or j.instance not in instances:
+                continue
+            why = plan_problem(row, instances[j.instance], self.plan_path(row))
+            if why is None:
+                self._verified.add(j.key)
+            else:
+                bad[j.key] = why
+        if bad:
+            self.store.discard(bad)
+            (inst, m, o), why = next(iter(bad.items()))
+            import sys
+
+            sys.stderr.write(f"matap bench: warning: {str(self.csv_path)!r}: {len(bad)} stored "
+                             f"row(s) not backed by their plans are computed again (first: "
+                             f"{inst!r} {m} {o}: {why})\n")
+        return len(bad)
+
     def check_settings(self, jobs: Iterable[Job]) -> None:
         """Refuse stored rows made with other settings than ``jobs`` (one line naming the
         first difference and the ``--redo`` that would recompute them)."""
@@ -267,14 +374,20 @@ class Runner:
 
     def run(self, jobs: Iterable[Job], instances: dict[str, Instance],
             desc: str = "bench") -> list[dict[str, str]]:
-        """Run the jobs not yet in ``results.csv``; returns the rows of all ``jobs``.
+        """Run the jobs not yet in ``results.csv``; returns the rows of all ``jobs``, one per
+        (instance, method, objective) (a job given twice runs once: its first mention counts).
 
-        An interrupt (``KeyboardInterrupt``) or a kill stores no row for the jobs in flight.
+        Stored rows are re-scored first (:meth:`verify`); those not backed by their plans run
+        again. An interrupt (``KeyboardInterrupt``) or a kill stores no row for the jobs in flight.
         """
-        jobs = list(jobs)
+        first: dict[tuple[str, str, str], Job] = {}
+        for j in jobs:
+            first.setdefault(j.key, j)  # each (instance, method, objective) once
+        jobs = list(first.values())
         missing = sorted({j.instance for j in jobs} - set(instances))
         if missing:
             raise MatapInputError(f"instances: no instance named {missing[0]!r}")
+        self.verify(jobs, instances)
         self.check_settings(jobs)
         todo = [j for j in jobs if j.key not in self.done]
         bar = _bar(len(jobs), len(jobs) - len(todo), desc, self.progress)

@@ -11,9 +11,12 @@ work from its own rows. What it promises (docs/reliability.md):
   other studies' tables in one folder) is locked on its own, by ``FOLDER/.NAME.csv.lock``.
 - **A row counts only when it is complete.** Every row ends with the commit column ``end`` =
   ``ok`` and is appended with one ``write`` and an ``fsync``; when the table is opened, a row
-  without its marker (a torn last line of a killed run), with missing or extra fields, or that
-  the caller's ``valid`` rejects, is dropped (and the file rewritten atomically), so its job is
-  computed again.
+  without its marker or its terminating newline (the torn last record of a killed run), with
+  missing or extra fields, or that the caller's ``valid`` rejects, is dropped (and the file
+  rewritten atomically), so its job is computed again.
+- **The file is read as CSV, not line by line** (:func:`parse_table`): a quoted field may hold
+  a newline (an instance file named ``new\\nline.json``), and such a row is read as one row,
+  never as a made-up row from its second line.
 - **Rows remember their settings.** The caller stores its settings as columns;
   :meth:`ResultStore.mismatch` names the first setting in which a stored row differs from the
   settings of a new request, so that a rerun with other settings never reuses old rows.
@@ -168,37 +171,29 @@ class ResultStore:
         return tuple(str(row[c]) for c in self.key_columns)
 
     def _read(self, valid: Callable[[dict[str, str]], bool] | None) -> list[dict[str, str]]:
+        """The complete rows of the table file, in file order (later rows of one key replace
+        earlier ones in :attr:`rows`); sets what decides whether the file is rewritten."""
         self._n_lines, self._header, self._clean = 0, None, True
         if not self.path.exists():
             return []
         try:
-            text = self.path.read_text(encoding="utf-8", errors="replace")
+            text = _read_text(self.path)
         except OSError as e:
             raise MatapInputError(f"cannot read {str(self.path)!r}: {e.strerror or e}") from None
-        lines = text.splitlines()
-        header = parse_line(lines[0]) if lines else None
+        header, records, n_records = parse_table(text)
         if not header:
             return []
         self._header = header
-        marked = END in header
+        self._n_lines = n_records
         out = []
-        for line in lines[1:]:
-            self._n_lines += 1
-            fields = parse_line(line)
-            if fields is None:
-                continue  # damaged (a NUL byte, a huge field): dropped like a torn row
-            if len(fields) != len(header):
-                continue  # torn or damaged
-            row = dict(zip(header, fields, strict=True))
-            if marked and row[END] != "ok":
-                continue
+        for row in table_rows(header, records):
             if any(c not in row for c in self.key_columns):
                 continue
             row[END] = "ok"
             if valid is not None and not valid(row):
                 continue
             out.append({c: row.get(c, "") for c in self.columns})
-        self._clean = text.endswith("\n")  # else the next append would join the last line
+        self._clean = text.endswith("\n")  # else the next append would join the last record
         return out
 
     def get(self, key: tuple) -> dict[str, str] | None:
@@ -234,10 +229,8 @@ class ResultStore:
 
     # ------------------------------------------------------------------ writing
     def _line(self, row: Mapping[str, Any]) -> str:
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["ok" if c == END else _cell(row.get(c, "")) for c in self.columns])
-        return buf.getvalue()
+        """The record of ``row`` (:func:`record_text`; ``end`` = ``ok``)."""
+        return record_text(["ok" if c == END else _cell(row.get(c, "")) for c in self.columns])
 
     def _rewrite(self, rows: Iterable[Mapping[str, Any]]) -> None:
         from matap.jsonio import atomic_write
@@ -247,6 +240,16 @@ class ResultStore:
         text = buf.getvalue() + "".join(self._line(r) for r in rows)
         atomic_write(self.path, text.encode("utf-8"))
         self._header = list(self.columns)
+
+    def discard(self, keys: Iterable[tuple]) -> int:
+        """Drop the stored rows of ``keys`` (their jobs are then missing, so computed again) and
+        rewrite the file atomically without them; returns how many rows were dropped."""
+        gone = [k for k in {tuple(str(x) for x in k) for k in keys} if k in self.rows]
+        for k in gone:
+            del self.rows[k]
+        if gone:
+            self._rewrite(list(self.rows.values()))
+        return len(gone)
 
     def add(self, row: Mapping[str, Any]) -> dict[str, str]:
         """Append ``row`` (one write, then fsync: all of it or nothing after a kill)."""
@@ -324,8 +327,112 @@ def as_number(_name: str, v: Any) -> Any:
         return str(v)
 
 
+def parse_table(text: str) -> tuple[list[str] | None, list[list[str]], int]:
+    """The header and the complete records of a CSV table written by :class:`ResultStore`.
+
+    The text is read with the ``csv`` module as a whole, so a quoted field may span lines
+    (a newline in an instance name). Returns ``(header, records, n)``: ``header`` is None for
+    an empty file; ``records`` are the data records with as many fields as the header, each
+    ended by its newline (a final record without it is torn, left out); ``n`` counts every
+    data record seen, damaged ones included (when ``len(records) != n`` the caller rewrites
+    the file). Never raises.
+
+    Damage is dropped, never misread: a record that the ``csv`` module cannot read (a field
+    over its 128 kB limit, a stray quote) or with another number of fields is left out, and
+    after it a record counts again only from one that is exactly what :class:`ResultStore`
+    writes for its fields (:func:`record_text`), so that the second line of a damaged
+    multi-line record (``line",fcfs,...``) is never taken for a row. Records before any
+    damage may be written differently (quoted where they need not be, ``\\r\\n`` ends).
+    """
+    lines = io.StringIO(text, newline="").readlines()
+    reader = csv.reader(lines, strict=True)
+    header: list[str] | None = None
+    records: list[list[str]] = []
+    n = 0
+    start = 0  # the line the next record starts on
+    resync = False  # after damage: wait for a record in the writer's own form
+    torn_end = len(lines) if lines and not lines[-1].endswith(("\n", "\r")) else -1
+    while True:
+        try:
+            fields = next(reader)
+        except StopIteration:
+            break
+        except csv.Error:
+            start = reader.line_num
+            if header is not None:
+                n, resync = n + 1, True
+            continue
+        source, start = "".join(lines[start:reader.line_num]), reader.line_num
+        if header is None:
+            header = fields or None  # blank lines before the header are skipped
+            continue
+        n += 1
+        if len(fields) != len(header):
+            resync = True
+            continue
+        if resync:
+            if source.endswith("\r\n"):
+                source = source[:-2] + "\n"
+            if source != record_text(fields):
+                continue
+            resync = False
+        if reader.line_num == torn_end:
+            continue  # the last record has no newline: torn by a kill
+        records.append(fields)
+    if header is None:
+        return None, [], 0
+    return header, records, n
+
+
+def record_text(cells: Sequence[str]) -> str:
+    """The text :class:`ResultStore` writes for one record of ``cells``: CSV ended by ``\\n``,
+    a cell quoted when it holds a comma, a quote or a newline; every cell quoted when one
+    holds a ``\\r`` (the ``csv`` module quotes only the characters of its line terminator,
+    ``\\n`` here), so that every cell reads back as it was written."""
+    buf = io.StringIO()
+    quoting = csv.QUOTE_ALL if any("\r" in c for c in cells) else csv.QUOTE_MINIMAL
+    csv.writer(buf, lineterminator="\n", quoting=quoting).writerow(cells)
+    return buf.getvalue()
+
+
+def table_rows(header: Sequence[str], records: Iterable[Sequence[str]]) -> list[dict[str, str]]:
+    """The rows (``column -> text``) of ``records`` that are complete: as many fields as the
+    header, and the commit column ``end`` = ``ok`` where the header has one (tables written
+    before it existed are read as complete when every field is there). Damaged records are
+    left out."""
+    marked = END in header
+    out = []
+    for fields in records:
+        if len(fields) != len(header):
+            continue  # torn or damaged
+        row = dict(zip(header, fields, strict=True))
+        if marked and row[END] != "ok":
+            continue
+        out.append(row)
+    return out
+
+
+def read_table(path: str | Path) -> list[dict[str, str]]:
+    """The complete rows of a table file (:func:`parse_table`, :func:`table_rows`); an empty
+    list for a missing or unreadable file."""
+    try:
+        text = _read_text(Path(path))
+    except OSError:
+        return []
+    header, records, _ = parse_table(text)
+    return table_rows(header, records) if header else []
+
+
+def _read_text(path: Path) -> str:
+    """The file's text as written: newlines not translated (a ``\\r`` inside a quoted field
+    stays one), bytes that are not UTF-8 replaced."""
+    with path.open(encoding="utf-8", errors="replace", newline="") as f:
+        return f.read()
+
+
 def parse_line(line: str) -> list[str] | None:
-    """The fields of one CSV line (rows never span lines here); None when it cannot be read."""
+    """The fields of one CSV line without a newline in it; None when it cannot be read. Whole
+    tables are read with :func:`parse_table` (their quoted fields may span lines)."""
     try:
         return next(csv.reader([line]), [])
     except csv.Error:

@@ -643,9 +643,10 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
             else:
                 extra["read_error"] = sch.reason
                 plan = None
-    if ub_plan is not None and st != cp_model.INFEASIBLE:
+    if ub_plan is not None:
         # with rounded-down data the model's best plan can be worse on the true data than the
-        # heuristic plan it started from: keep the better one
+        # heuristic plan it started from: keep the better one (and a model the solver calls
+        # infeasible still has that plan)
         ub_value = float(evaluate(inst, ub_plan).objective(objective))
         if value is None or ub_value < value - 1e-9:
             plan, value = ub_plan, ub_value

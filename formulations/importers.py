@@ -31,6 +31,16 @@ import numpy as np
 from matap.errors import FormatError
 from matap.instance import INSTANCE_FORMAT, MAX_TIME
 
+MAX_TASKS = 5000
+"""The most tasks an import may have (TSPLIB nodes, Vallada-Ruiz jobs): a header is checked
+against it before anything is allocated, so a tiny file cannot ask for a huge matrix. 5000
+nodes are a 200 MB distance matrix (25 million numbers in the instance file); the largest
+generated instances (``--tickets 1000``) have about 3000 tasks."""
+MAX_AGENTS = 1000
+"""The most agents (Vallada-Ruiz machines) an import may have."""
+MAX_ENTRIES = MAX_TASKS * MAX_TASKS
+"""The most transfer-matrix entries an import may have (Vallada-Ruiz: machines x jobs^2)."""
+
 # ---------------------------------------------------------------------------- TSPLIB 95
 
 _COORD_TYPES = {"EUC_2D", "CEIL_2D", "ATT", "GEO", "MAN_2D", "MAX_2D"}
@@ -84,12 +94,16 @@ def explicit_matrix(fmt: str, n: int, numbers: list[float], where: str = "file")
     """
     if fmt not in _FORMATS:
         raise FormatError(where, f"EDGE_WEIGHT_FORMAT {fmt!r} is not supported")
-    m = np.zeros((n, n))
     if fmt == "FULL_MATRIX":
         if len(numbers) != n * n:
             raise FormatError(where, f"FULL_MATRIX needs {n * n} numbers, found {len(numbers)}")
         return np.asarray(numbers, dtype=float).reshape(n, n)
     diag = "DIAG" in fmt
+    need = n * (n + 1) // 2 if diag else n * (n - 1) // 2
+    if len(numbers) != need:  # before anything of size n^2 is built
+        raise FormatError(where, f"{fmt} with dimension {n} needs {need} numbers, "
+                                 f"found {len(numbers)}")
+    m = np.zeros((n, n))
     # positions in row-major order of the upper (or lower) triangle
     if fmt.startswith("UPPER") and fmt.endswith("ROW") or fmt.startswith("LOWER") and \
             fmt.endswith("COL"):
@@ -158,6 +172,9 @@ def read_tsplib(path: str | Path) -> dict[str, Any]:
         raise FormatError(str(p), f"DIMENSION {head['DIMENSION']!r} is not an integer") from None
     if n < 2:
         raise FormatError(str(p), f"DIMENSION must be at least 2, got {n}")
+    if n > MAX_TASKS:
+        raise FormatError(str(p), f"DIMENSION must be at most {MAX_TASKS} (the most tasks an "
+                                  f"import may have), got {n}")
     typ = head.get("TYPE", "TSP").split()[0].upper()
     if typ not in ("TSP", "ATSP"):
         raise FormatError(str(p), f"TYPE {typ!r} is not TSP or ATSP")
@@ -166,7 +183,7 @@ def read_tsplib(path: str | Path) -> dict[str, Any]:
         fmt = head.get("EDGE_WEIGHT_FORMAT", "FULL_MATRIX").upper()
         dist = explicit_matrix(fmt, n, weights, str(p))
     elif ewt in _COORD_TYPES:
-        if sorted(coords) != list(range(1, n + 1)):
+        if len(coords) != n or sorted(coords) != list(range(1, n + 1)):
             raise FormatError(str(p), f"NODE_COORD_SECTION must list nodes 1..{n}")
         pts = [coords[i] for i in range(1, n + 1)]
         dist = np.array([[0.0 if i == j else tsplib_distance(ewt, pts[i], pts[j])
@@ -278,6 +295,20 @@ def read_vallada_ruiz(path: str | Path) -> dict[str, Any]:
     m2 = num()
     if n < 1 or m < 1 or m2 != m:
         raise FormatError(str(p), f"header n={n} m={m} (second line {m2}) is not valid")
+    # the header's sizes, before anything is allocated (a tiny file may claim any size)
+    if n > MAX_TASKS:
+        raise FormatError(str(p), f"header n (jobs) must be at most {MAX_TASKS} (the most tasks "
+                                  f"an import may have), got {n}")
+    if m > MAX_AGENTS:
+        raise FormatError(str(p), f"header m (machines) must be at most {MAX_AGENTS} (the most "
+                                  f"agents an import may have), got {m}")
+    if m * n * n > MAX_ENTRIES:
+        raise FormatError(str(p), f"header n={n} m={m}: {m} setup matrices of {n} x {n} are "
+                                  f"more than {MAX_ENTRIES} entries")
+    need = 4 + 2 * n * m + 1 + m * (1 + n * n)
+    if len(tokens) < need:
+        raise FormatError(str(p), f"file ends early: header n={n} m={m} needs {need} numbers "
+                                  f"and words, the file has {len(tokens)}")
     proc = np.zeros((n, m))
     for j in range(n):
         for _ in range(m):

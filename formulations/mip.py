@@ -425,8 +425,10 @@ def _solve(inst: Instance, objective: str, solver: str, *, time_limit: float | N
 
         sol = highs_solver(msg=msg, timeLimit=remaining, threads=threads, gapRel=0.0,
                            gapAbs=1e-7, random_seed=int(seed))  # Ctrl-C: stops at once
+        started = _highs_warm_start(sol, m)
         with C.quiet_stdout(not msg):
             m.prob.solve(sol)
+        extra["warm_start"] = any(started)
         h = m.prob.solverModel
         solver_obj = None
         try:
@@ -458,8 +460,13 @@ def _solve(inst: Instance, objective: str, solver: str, *, time_limit: float | N
             plan = None
         else:
             value = float(sch.objective(objective))
-    if plan is None and m.ub_plan is not None and sol_status != pulp.LpSolutionInfeasible:
-        plan, value = m.ub_plan, m.ub_value
+    if m.ub_plan is not None and m.ub_value is not None and (
+            value is None or m.ub_value < value - 1e-9 * max(1.0, abs(value))):
+        # never worse than the start: a time-limited incumbent (HiGHS, CBC without its warm
+        # start) can be worse than the plan the model was built from, and a model that the
+        # solver calls infeasible still has that plan
+        plan, value = m.ub_plan, float(m.ub_value)
+        extra["plan_from"] = "start"
     if sol_status == pulp.LpSolutionInfeasible or status_code == pulp.LpStatusInfeasible:
         if m.ub_plan is None:
             return C.infeasible_result(method, objective, t0, **extra)
@@ -485,6 +492,34 @@ def _solve(inst: Instance, objective: str, solver: str, *, time_limit: float | N
 
 WARM_START_MIN_TIME = 5.0
 """Seconds of solver time below which CBC gets no warm start (see :func:`_solve`)."""
+
+
+def _highs_warm_start(sol: pulp.LpSolver, m: MipModel) -> list[bool]:
+    """Make ``sol`` (a PuLP HiGHS solver) pass the arcs' initial values (the warm start set by
+    :func:`_set_start`) to HiGHS as its first solution: PuLP's HiGHS interface ignores initial
+    values, so they are given with ``Highs.setSolution`` (a sparse start; HiGHS completes the
+    continuous variables) once the model is built. Returns a list that holds True after the
+    solve when HiGHS accepted the start."""
+    started: list[bool] = []
+    build_model = sol.buildSolverModel
+
+    def build_and_start(lp: pulp.LpProblem) -> None:
+        build_model(lp)
+        given = [var for xa in m.x for var in xa.values() if var.varValue is not None]
+        if not given:
+            return
+        idx = np.array([var.index for var in given], dtype=np.int32)
+        val = np.array([float(var.varValue) for var in given], dtype=np.float64)
+        try:
+            st = lp.solverModel.setSolution(len(given), idx, val)
+        except (TypeError, AttributeError):  # a highspy without the sparse form: no start
+            return
+        import highspy
+
+        started.append(st != highspy.HighsStatus.kError)
+
+    sol.buildSolverModel = build_and_start
+    return started
 
 
 def _run_cbc(m: MipModel, time_limit: float | None, seed: int, threads: int | None,

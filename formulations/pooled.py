@@ -36,7 +36,8 @@ from typing import Any
 import numpy as np
 
 from matap.instance import Instance
-from matap.mdp import check_objective
+from matap.interrupts import cpsat_solve
+from matap.mdp import InfeasibleInstance, check_objective
 from matap.plan import Plan, evaluate
 from matap.result import Result
 
@@ -281,7 +282,7 @@ def relaxation_bound(inst: Instance, objective: str, *, time_limit: float = 5.0,
         cap_s = int(np.floor(float(cap) * pm.scale - off + 1e-9))
         pm.model.Add(pm.obj <= cap_s)
     solver = _solver(time_limit - (time.perf_counter() - t0), workers, seed)
-    st = solver.Solve(pm.model)
+    st = cpsat_solve(solver, pm.model)  # Ctrl-C: KeyboardInterrupt (matap.interrupts)
     meta = dict(pm.info, cp_status=solver.StatusName(st))
     if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         meta["relaxed_value"] = (solver.ObjectiveValue()
@@ -314,7 +315,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     from ortools.sat.python import cp_model
 
     from . import bounds
-    from ._results import trivial_result
+    from ._results import infeasible_result, trivial_result
     from ._start import hint_time, start_plan
 
     check_objective(objective)
@@ -323,8 +324,11 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     if triv is not None:
         return triv
     limit = 10.0 if time_limit is None else float(time_limit)
-    p0, v0, src = start_plan(inst, objective, hint, time_limit=hint_time(limit), seed=seed,
-                             use_enum=False, enum_time=0.5)
+    try:
+        p0, v0, src = start_plan(inst, objective, hint, time_limit=hint_time(limit), seed=seed,
+                                 use_enum=False, enum_time=0.5)
+    except InfeasibleInstance as e:  # no start plan: the instance has no feasible plan
+        return infeasible_result("pooled", objective, t0, source=str(e))
     plan, value = p0, v0
     lb = bounds.lower_bound(inst, objective)
     meta: dict[str, Any] = {"hint": src, "improved": 0, "probes": 0}
@@ -349,7 +353,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     off = pm.const if objective == "csum" else 0.0
     add_hint(pm, inst, plan)
     solver = _solver(max(0.05, left() / 6), workers, seed)
-    st = solver.Solve(pm.model)
+    st = cpsat_solve(solver, pm.model)  # Ctrl-C: KeyboardInterrupt (matap.interrupts)
     meta["cp_status"] = solver.StatusName(st)
     if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         take(pm, solver)
@@ -364,7 +368,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
         pm.model.Add(pm.obj <= cap_s)
         solver = _solver(max(0.05, min(left(), max(2.0, limit / 3))), workers,
                          seed + meta["probes"])
-        pst = solver.Solve(pm.model)
+        pst = cpsat_solve(solver, pm.model)
         meta["probes"] += 1
         if pst in (cp_model.OPTIMAL, cp_model.FEASIBLE) and take(pm, solver):
             continue

@@ -318,12 +318,17 @@ def _finish(inst: Instance, objective: str, srch: _Search, start: Solution, dead
     if srch.check:
         _judge(inst, start, objective)
     best = srch.run(start, deadline, iterations, restart_after, temperature, trace)
+    out: tuple[Plan, float] | None = None
     for sol in (best, start):
         plan = sol.plan()
         sch = evaluate(inst, plan)
-        if sch.feasible:  # always, by construction; the evaluator has the last word
-            return plan, sch.objective(objective)
-    raise RuntimeError("local search produced no feasible plan")  # pragma: no cover
+        # always feasible, by construction; the evaluator has the last word, and the result
+        # is never worse than the start by its score
+        if sch.feasible and (out is None or sch.objective(objective) < out[1]):
+            out = (plan, sch.objective(objective))
+    if out is None:  # pragma: no cover
+        raise RuntimeError("local search produced no feasible plan")
+    return out
 
 
 def polish(inst: Instance, plan: Plan, objective: str, *, time_limit: float | None = None,

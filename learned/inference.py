@@ -16,6 +16,7 @@ import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -34,6 +35,11 @@ CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
 DEFAULT_SAMPLES = 16
 DEFAULT_TEMPERATURE = 0.3  # sampling temperature of policy-sample (reports/policy.md)
 MAX_ROWS = 256  # rows (instances x samples) per batched construction
+MAX_SAMPLES = 10_000
+"""The most sampled constructions per instance (``samples``; docs/reliability.md). Samples
+beyond ``max_rows`` are built ``max_rows`` rows at a time, so memory stays that of one batch
+and the cap bounds the time (1,024 samples of a 120-task instance: about a minute on one CPU
+thread)."""
 _MODELS: dict[tuple[str, str], PolicyNet] = {}
 
 
@@ -118,8 +124,8 @@ def _solve_many(instances: Sequence[Instance], objective: str,
                 reencode_tasks: int | None = None) -> list[Result]:
     """:func:`solve_many` without the thread setting."""
     check_objective(objective)
-    if samples is not None and samples < 1:
-        raise MatapInputError(f"samples: must be >= 1, got {samples}")
+    if samples is not None and not 1 <= samples <= MAX_SAMPLES:
+        raise MatapInputError(f"samples: must be in 1 .. {MAX_SAMPLES}, got {samples}")
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
     model = get_model(checkpoint, objective, dev, nondelay)
     S = model.cfg.n_skills
@@ -152,20 +158,18 @@ def _solve_many(instances: Sequence[Instance], objective: str,
                         nondelay=nondelay, reencode_tasks=reencode_tasks)
         plans = env.plans()
         vals = env.objective(objective).cpu().numpy()
+        best = None
         if samples is not None:
-            envs = construct(model, insts, repeat=samples, greedy=False, seed=seed,
-                             key_offset=1, device=dev, reencode=reencode,
-                             temperature=temperature, nondelay=nondelay,
-                             reencode_tasks=reencode_tasks)
-            sv = envs.objective(objective).cpu().numpy().reshape(len(insts), samples)
-            splans = envs.plans()
+            best = _best_samples(model, insts, objective, samples, seed, dev, max_rows,
+                                 reencode=reencode, temperature=temperature, nondelay=nondelay,
+                                 reencode_tasks=reencode_tasks)
         dt = (time.perf_counter() - t0) / len(insts)
         for j, i in enumerate(idx):
             plan, val, src = plans[j], float(vals[j]), "greedy"
-            if samples is not None:
-                k = int(np.argmin(sv[j]))
-                if sv[j, k] < val - 1e-9:
-                    plan, val, src = splans[j * samples + k], float(sv[j, k]), f"sample {k}"
+            if best is not None:
+                sval, splan, k = best[j]
+                if sval < val - 1e-9:
+                    plan, val, src = splan, sval, f"sample {k}"
             sch = evaluate(instances[i], plan)
             if not sch.feasible:  # pragma: no cover - masks make this impossible
                 raise RuntimeError(f"policy built an infeasible plan: {sch.reason}")
@@ -177,6 +181,29 @@ def _solve_many(instances: Sequence[Instance], objective: str,
             out[i] = Result(method, objective, plan, sch.objective(objective), None, "feasible",
                             dt, meta)
     return [r for r in out if r is not None]
+
+
+def _best_samples(model: PolicyNet, insts: Sequence[Instance], objective: str, samples: int,
+                  seed: int, device: str, max_rows: int, **kw) -> list[tuple[float, Any, int]]:
+    """(value, plan, sample index) of the best of ``samples`` sampled constructions of each
+    instance (the first best). One construction when the rows fit in ``max_rows``, else (one
+    instance) blocks of ``max_rows`` rows: sample k is keyed by ``1 + k`` whatever its block
+    (:func:`matap.learned.rollout.construct`), so the plans are the same either way."""
+    n = len(insts)
+    block = samples if n * samples <= max_rows else max(1, max_rows // n)
+    best: list[tuple[float, Any, int] | None] = [None] * n
+    for k0 in range(0, samples, block):
+        rep = min(block, samples - k0)
+        envs = construct(model, insts, repeat=rep, greedy=False, seed=seed, key_offset=1 + k0,
+                         device=device, **kw)
+        sv = envs.objective(objective).cpu().numpy().reshape(n, rep)
+        splans = envs.plans()
+        for j in range(n):
+            k = int(np.argmin(sv[j]))
+            if best[j] is None or sv[j, k] < best[j][0]:
+                best[j] = (float(sv[j, k]), splans[j * rep + k], k0 + k)
+        del envs, splans
+    return [b for b in best if b is not None]
 
 
 def _sampling(samples: int | None, temperature: float | None) -> dict:

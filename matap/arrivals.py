@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from .errors import MatapInputError
-from .instance import Instance
+from .instance import MAX_TIME, Instance
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,8 @@ def parse_arrivals(doc: Any, inst: Instance, where: str = "arrivals") -> tuple[A
 
     Each ticket is a ``ticket`` label of ``inst``, listed at most once, released at a finite
     time >= 0. Its tasks are held back until then; a precedence link or an agent's initial
-    ``next`` may not reach into a held ticket from outside it.
+    ``next`` may not reach into a held ticket from outside it. A time is at most
+    :data:`matap.instance.MAX_TIME`, the cap of every time of an instance.
 
     Raises
     ------
@@ -50,8 +51,14 @@ def parse_arrivals(doc: Any, inst: Instance, where: str = "arrivals") -> tuple[A
                 or "time" not in e:
             raise MatapInputError(f"{w}: must be an object with the keys time and ticket")
         t, tk = e["time"], e["ticket"]
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or t < 0 or (
+                isinstance(t, float) and not math.isfinite(t)):
             raise MatapInputError(f"{w}.time: must be a number >= 0, got {t!r}")
+        if t > MAX_TIME:  # as every time of an instance (exact ints: no overflow on huge ones)
+            shown = format(t, "g") if isinstance(t, float) else (
+                str(t) if len(str(t)) <= 20 else f"a number with {len(str(t))} digits")
+            raise MatapInputError(f"{w}.time: must be at most {MAX_TIME:g} (the largest time "
+                                  f"value), got {shown}")
         if not isinstance(tk, str) or tk not in labels:
             raise MatapInputError(f"{w}.ticket: unknown ticket {tk!r}")
         if tk in seen:

@@ -117,12 +117,31 @@ def objective_of(inst: Instance, end: np.ndarray, objective: str) -> float:
 
 def check_same_structure(est: Instance, true: Instance) -> None:
     """Raise MatapInputError unless ``true`` has the ids, skills and links of ``est``."""
+    keys = {"skills": "skills", "agent_ids": "agents[].id", "task_ids": "tasks[].id",
+            "agent_skill": "agents[].skill", "required": "tasks[].skills",
+            "succ": "precedence", "next_task": "agents[].next",
+            "transfer_index": "agent_transfer (which agents have their own)",
+            "ready": "agents[].ready"}
     for f in ("skills", "agent_ids", "task_ids"):
-        if getattr(est, f) != getattr(true, f):
-            raise MatapInputError(f"true times: {f} differ from the instance's")
+        a, b = getattr(est, f), getattr(true, f)
+        if a != b:
+            if len(a) != len(b):
+                raise MatapInputError(f"true times: {keys[f]}: {len(b)} entries, the instance "
+                                      f"has {len(a)}")
+            k = next(i for i in range(len(a)) if a[i] != b[i])
+            raise MatapInputError(f"true times: {keys[f]}: entry {k} is {b[k]!r}, the "
+                                  f"instance's is {a[k]!r}")
     for f in ("agent_skill", "required", "succ", "next_task", "transfer_index", "ready"):
-        if not np.array_equal(getattr(est, f), getattr(true, f)):
-            raise MatapInputError(f"true times: {f} differ from the instance's")
+        a, b = np.asarray(getattr(est, f)), np.asarray(getattr(true, f))
+        if not np.array_equal(a, b):
+            where = ""
+            if a.shape == b.shape and a.ndim >= 1:
+                i = int(np.argwhere(a != b)[0][-1 if f == "succ" else 0])
+                ids = true.agent_ids if f in ("agent_skill", "next_task", "transfer_index",
+                                              "ready") else true.task_ids
+                where = f" (first at {ids[i]!r})" if i < len(ids) else ""
+            raise MatapInputError(f"true times: {keys[f]} differ from the instance's{where}; "
+                                  "a truth file may change times only")
 
 
 def check_execution(true: Instance, res: SimulationResult, release: np.ndarray | None = None,

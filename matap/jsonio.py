@@ -120,6 +120,50 @@ def check_output_path(path: str | Path) -> Path:
     return p
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name one file (through any link or spelling), existing or not."""
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return a.resolve() == b.resolve()
+
+
+def check_distinct(outputs: dict[str, str | Path | None],
+                   inputs: dict[str, str | Path | None] | None = None) -> None:
+    """Refuse, before any work, output paths that would destroy what the command reads or each
+    other: an output that is the same file as an input (through any link or spelling), two
+    outputs on one path, and an empty output path. Keys are the flags (named in the error),
+    values the paths (None: not given). ``-`` (stdout) and special files (``/dev/null``, a fifo)
+    are exempt: writing them replaces nothing.
+
+    Raises
+    ------
+    MatapInputError
+        One line naming both flags and the path.
+    """
+    def special(v: str | Path) -> bool:
+        p = Path(v)
+        return str(v) == "-" or (p.exists() and not p.is_file() and not p.is_dir())
+
+    outs = []
+    for flag, v in outputs.items():
+        if v is None:
+            continue
+        if str(v) == "":
+            raise MatapInputError(f"{flag}: empty path")
+        if not special(v):
+            outs.append((flag, Path(v)))
+    ins = [(f, Path(v)) for f, v in (inputs or {}).items() if v not in (None, "") and not special(v)]
+    for i, (flag, p) in enumerate(outs):
+        for other, q in ins + outs[:i]:
+            if _same_file(p, q):
+                what = "the input" if (other, q) in ins else "the output"
+                raise MatapInputError(f"{flag}: {str(p)!r} is also {what} {other}; "
+                                      "writing it would overwrite that file")
+
+
 def atomic_write(path: str | Path, data: bytes | Callable[[Path], None]) -> Path:
     """Write ``path`` all at once: the bytes (or what ``data(tmp)`` writes to the temporary file)
     go to a hidden temporary file beside it, which then replaces ``path``. On any failure, the

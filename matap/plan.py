@@ -49,6 +49,8 @@ class Plan:
         extra = sorted(set(d) - _PLAN_KEYS)
         if extra:
             raise FormatError(extra[0], "unknown key")
+        if "format" not in d:
+            raise FormatError("format", f'missing (expected "{PLAN_FORMAT}")')
         if d.get("format") != PLAN_FORMAT:
             raise FormatError("format", f'must be "{PLAN_FORMAT}", got {d.get("format")!r}')
         if "sequences" not in d:

@@ -14,26 +14,15 @@ import sys
 from pathlib import Path
 
 import pytest
-from helpers import base_doc
+from helpers import assert_one_line_error, base_doc
+from helpers import matap as _matap
 
 TIMEOUT = 120  # bounds a test's running time, never its verdict
 
 
 def matap(*args: str, cwd: Path, timeout: float = TIMEOUT) -> subprocess.CompletedProcess:
-    """``python -m matap ARGS`` in a subprocess (so that an escaping exception is seen)."""
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    return subprocess.run([sys.executable, "-m", "matap", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=timeout, env=env)
-
-
-def assert_one_line_error(r: subprocess.CompletedProcess, *names: str) -> None:
-    """Exit 2, exactly one non-empty line on stderr naming each of ``names``, no traceback."""
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
-    assert len(lines) == 1, r.stderr[-2000:]
-    assert "Traceback" not in r.stderr
-    for n in names:
-        assert n in lines[0], (n, lines[0])
+    """``python -m matap ARGS`` in a subprocess (:func:`helpers.matap`)."""
+    return _matap(*args, cwd=cwd, timeout=timeout)
 
 
 def _write(path: Path, doc: dict) -> Path:
@@ -216,12 +205,15 @@ def _big_instance(path: Path) -> Path:
     return path
 
 
-def test_ctrl_c_during_cpsat_solve_exits_130_and_returns_no_result(tmp_path: Path):
+@pytest.mark.parametrize("method", ["cpsat", "pooled"])
+def test_ctrl_c_during_cpsat_solve_exits_130_and_returns_no_result(tmp_path: Path, method: str):
+    """Every CP-SAT call goes through the interrupt-safe one (``pooled`` runs CP-SAT itself, its
+    pooled-agent relaxation and probes): Ctrl-C is an interrupt, not a cut-short result."""
     import signal
 
     _big_instance(tmp_path / "big.json")
     marker = tmp_path / "solving"
-    p = driver(["solve", "big.json", "--method", "cpsat", "--objective", "csum", "--time-limit",
+    p = driver(["solve", "big.json", "--method", method, "--objective", "csum", "--time-limit",
                 "300", "--out", "plan.json", "--json"], tmp_path, cpsat_marker=str(marker))
     wait_for(marker.exists, "the CP-SAT solve to start")
     os.killpg(p.pid, signal.SIGINT)
@@ -817,3 +809,88 @@ def test_duplicate_rows_left_by_an_old_concurrent_run_are_merged(insts: Path, tm
     assert matap(*args, cwd=tmp_path).returncode == 0
     rows = _csv_rows(p)
     assert sorted(r["instance"] for r in rows) == ["s0", "s1"]
+
+
+# --------------------------------------------------------------------------- outputs onto inputs
+OVERWRITES = [
+    (["solve", "i.json", "--method", "fcfs", "--objective", "cmax", "--out", "i.json"], "--out", "INSTANCE"),
+    (["solve", "i.json", "--method", "fcfs", "--objective", "cmax", "--out", "lnk.json"], "--out",
+     "INSTANCE"),
+    (["solve", "i.json", "--method", "fcfs", "--objective", "cmax", "--out", "sub/../i.json"], "--out",
+     "INSTANCE"),
+    (["solve", "i.json", "--method", "fcfs", "--objective", "cmax", "--timetable", "i.json"], "--timetable",
+     "INSTANCE"),
+    (["solve", "i.json", "--method", "cpsat", "--objective", "cmax", "--hint", "p.json", "--out", "p.json"],
+     "--out", "--hint"),
+    (["simulate", "i.json", "--method", "fcfs", "--objective", "cmax", "--realized-out", "i.json"],
+     "--realized-out", "INSTANCE"),
+    (["simulate", "i.json", "--method", "fcfs", "--objective", "cmax", "--out", "a.json", "--realized-out",
+      "a.json"], "--realized-out", "--out"),
+    (["export", "i.json", "--objective", "cmax", "--out", "i.json"], "--out", "INSTANCE"),
+    (["gantt", "i.json", "p.json", "--out", "p.json"], "--out", "PLAN"),
+    (["solve", "i.json", "--method", "fcfs", "--objective", "cmax", "--out", ""], "--out", "empty"),
+]
+
+
+@pytest.mark.parametrize("args,flag,other", OVERWRITES,
+                         ids=[" ".join(a[:1] + a[-2:]) for a, _, _ in OVERWRITES])
+def test_an_output_onto_an_input_is_refused_and_the_input_kept(work: Path, args, flag, other):
+    (work / "lnk.json").symlink_to(work / "i.json")
+    before = {p: (work / p).read_bytes() for p in ("i.json", "p.json")}
+    r = matap(*args, cwd=work)
+    assert_one_line_error(r, flag, other)
+    assert {p: (work / p).read_bytes() for p in before} == before
+    assert not (work / "a.json").exists()
+
+
+def test_distinct_outputs_and_special_files_still_work(work: Path):
+    r = matap("solve", "i.json", "--method", "fcfs", "--objective", "cmax", "--out", "/dev/null",
+              cwd=work)
+    assert r.returncode == 0, r.stderr
+    # a --hint that is a method name is not a file: an --out of that name is fine
+    r = matap("solve", "i.json", "--method", "cpsat", "--objective", "cmax", "--time-limit", "1",
+              "--hint", "fcfs", "--out", "fcfs", cwd=work)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((work / "fcfs").read_text())["format"] == "matap-plan/1"
+
+
+@pytest.mark.parametrize("ext", ["png", "svg", "pdf"])
+def test_draw_writes_every_picture_format(tmp_path: Path, ext: str):
+    r = matap("generate", "--tickets", "2", "--agents", "DR=1,HW=1,WR=1,WS=1", "--out", "g.json",
+              "--draw", f"g.{ext}", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = matap("draw", "g.json", "--out", f"d.{ext}", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / f"g.{ext}").stat().st_size > 0 and (tmp_path / f"d.{ext}").stat().st_size > 0
+    r = matap("draw", "g.json", "--out", "g.json", cwd=tmp_path)
+    assert_one_line_error(r, "--out", "INSTANCE")
+    r = matap("draw", "g.json", "--out", "d.gif", cwd=tmp_path)
+    assert_one_line_error(r, "--out", ".png")
+
+
+def test_small_messages_name_what_is_wrong(work: Path):
+    (work / "np.json").write_text(json.dumps({"instance": "x", "sequences": []}))
+    assert_one_line_error(matap("evaluate", "i.json", "np.json", cwd=work), "format: missing")
+    r = matap("simulate", "i.json", "--method", "fcfs", "--objective", "cmax", "--replan-threshold",
+              "inf", cwd=work)
+    assert_one_line_error(r, "--replan-threshold", "finite")
+    r = matap("generate", "--tickets", "2", "--count", "2", "--seed", "2147483647", "--out", "g",
+              cwd=work)
+    assert_one_line_error(r, "--seed", "--count 2", "2147483647")
+    assert not (work / "g").exists()
+
+
+def test_a_truth_file_with_other_structure_names_the_key_and_where(work: Path):
+    doc = json.loads((work / "i.json").read_text())
+    t = json.loads(json.dumps(doc))
+    t["agents"][0]["ready"] = float(t["agents"][0].get("ready", 0.0)) + 1.0
+    _write(work / "t.json", t)
+    r = matap("simulate", "i.json", "--truth", "t.json", "--method", "fcfs", "--objective", "cmax",
+              cwd=work)
+    assert_one_line_error(r, "true times: agents[].ready", repr(doc["agents"][0]["id"]))
+    t = json.loads(json.dumps(doc))
+    t["agents"][0]["id"], t["agents"][1]["id"] = t["agents"][1]["id"], t["agents"][0]["id"]
+    _write(work / "t.json", t)
+    r = matap("simulate", "i.json", "--truth", "t.json", "--method", "fcfs", "--objective", "cmax",
+              cwd=work)
+    assert r.returncode == 2 and "true times:" in r.stderr and "Traceback" not in r.stderr

@@ -1,4 +1,4 @@
-"""matap draw INSTANCE --out FILE.png"""
+"""matap draw INSTANCE --out FILE.png|.pdf|.svg"""
 
 from __future__ import annotations
 
@@ -9,16 +9,16 @@ ORDER = 45
 
 def add_arguments(p) -> None:
     p.add_argument("instance", help="matap-instance/1 file made by matap generate")
-    p.add_argument("--out", required=True, help="PNG file")
+    p.add_argument("--out", required=True, help="picture file (.png, .pdf or .svg)")
 
 
 def run(args) -> int:
     from matap import datacenter as dc
-    from matap.errors import MatapInputError
     from matap.instance import Instance
+    from matap.jsonio import check_distinct, check_image_path
 
-    if not str(args.out).lower().endswith(".png"):
-        raise MatapInputError(f"--out: must name a .png file, got {args.out}")
+    check_distinct({"--out": args.out}, {"INSTANCE": args.instance})
+    check_image_path(args.out)  # a known picture format, a path that can be written
     inst = Instance.load(args.instance)
     dc.params_of(inst)  # not a generated instance: one line, exit 2
     from matap.datacenter_draw import draw

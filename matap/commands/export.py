@@ -42,8 +42,9 @@ def run(args) -> int:
     fmt = args.format or ("mps" if str(args.out).endswith(".mps") else "lp")
     if fmt not in ("lp", "mps"):
         raise MatapInputError(f"--format: must be lp or mps, got {fmt!r}")
-    from matap.jsonio import check_output_path
+    from matap.jsonio import check_distinct, check_output_path
 
+    check_distinct({"--out": args.out}, {"INSTANCE": args.instance})
     check_output_path(args.out)
     inst = Instance.load(args.instance)
     from matap.formulations import mip

@@ -18,12 +18,14 @@ def run(args) -> int:
     from matap.commands._common import warn_plan_instance
     from matap.errors import MatapInputError
     from matap.instance import Instance
-    from matap.jsonio import check_image_path
+    from matap.jsonio import check_distinct, check_image_path
     from matap.plan import Plan
     from matap.plotting import draw
 
     if len(args.plans) > 2:
         raise MatapInputError(f"PLAN: at most two plans, got {len(args.plans)}")
+    check_distinct({"--out": args.out},
+                   {"INSTANCE": args.instance, **{f"PLAN {p}": p for p in args.plans}})
     check_image_path(args.out)  # before any drawing: a bad --out is one line, nothing written
     inst = Instance.load(args.instance)
     plans = [Plan.load(p, inst) for p in args.plans]

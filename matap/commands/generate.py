@@ -33,7 +33,8 @@ def add_arguments(p) -> None:
     p.add_argument("--stagger", type=float, default=0.0,
                    help="ready times uniform in [0, MAX] minutes (default 0: all idle at 0)")
     p.add_argument("--draw", default=None, metavar="FILE.png",
-                   help="also draw the facility and the ticket racks (the first instance)")
+                   help="also draw the facility and the ticket racks (the first instance; "
+                        ".png, .pdf or .svg)")
     p.add_argument("--out", required=True, help="instance file (.json or .json.gz), or the "
                                                 "folder with --count")
     p.add_argument("--json", action="store_true", help="print one JSON object (files written)")
@@ -44,7 +45,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from matap import datacenter as dc
-    from matap.commands._common import emit_json, seed_arg, tickets_arg
+    from matap.commands._common import MAX_SEED, emit_json, seed_arg, tickets_arg
     from matap.commands._dcflags import parse_agents, parse_mix, parse_profile
     from matap.errors import MatapInputError
     from matap.instance import Instance
@@ -77,14 +78,17 @@ def run(args) -> int:
         if out.exists() and not out.is_dir():
             raise MatapInputError(f"--out: {out} is a file (--count writes a folder)")
         seeds = list(range(args.seed, args.seed + args.count))
-    if args.draw is not None and not str(args.draw).lower().endswith(".png"):
-        raise MatapInputError(f"--draw: must name a .png file, got {args.draw}")
+    from matap.jsonio import check_distinct
+
+    check_distinct({"--out": args.out, "--draw": args.draw}, {"--tickets-file": args.tickets_file})
     if args.draw is not None:
         from matap.jsonio import check_image_path
 
         check_image_path(args.draw, "--draw")  # before any instance is written
     if args.count is not None:
-        seed_arg("--seed", args.seed + args.count - 1)
+        if args.seed + args.count - 1 > MAX_SEED:  # the last seed of the folder
+            raise MatapInputError(f"--seed: with --count {args.count} at most "
+                                  f"{MAX_SEED - args.count + 1} (seeds up to {MAX_SEED}), got {args.seed}")
     rows = None
     if args.tickets_file is not None:  # every row checked before anything is written
         from matap.tickets import instance_dict, read_tickets

@@ -23,8 +23,9 @@ def run(args) -> int:
     from matap.errors import MatapInputError
     from matap.formulations import importers
     from matap.instance import Instance
-    from matap.jsonio import check_output_path
+    from matap.jsonio import check_distinct, check_output_path
 
+    check_distinct({"--out": args.out}, {"FILE": args.file})
     check_output_path(args.out)
     if args.format not in importers.FORMATS:
         raise MatapInputError(f"format: must be vallada-ruiz or tsplib, got {args.format!r}")

@@ -59,7 +59,7 @@ def run(args) -> int:
     from matap.commands._methods import check_method
     from matap.errors import MatapInputError
     from matap.instance import Instance
-    from matap.jsonio import check_output_path
+    from matap.jsonio import check_distinct, check_output_path
     from matap.mdp import check_objective
     from matap.simulate import check_same_structure, load_arrivals, simulate
     from matap.uncertainty import realize, spread
@@ -67,14 +67,19 @@ def run(args) -> int:
     check_objective(args.objective)
     time_limit_arg("--time-limit", args.time_limit)
     seed_arg("--seed", args.seed)
+    check_distinct({"--out": args.out, "--realized-out": args.realized_out,
+                    "--timetable": args.timetable},
+                   {"INSTANCE": args.instance, "--truth": args.truth, "--arrivals": args.arrivals,
+                    "--checkpoint": args.checkpoint})
     for out in (args.out, args.realized_out):
         if out:
             check_output_path(out)  # before the run: a bad path wastes no time
     check_method(args.method, {})  # unknown method: exit 2 before reading anything
     if args.truth is None:
         spread(args.variance)
-    if args.replan_threshold is not None and not args.replan_threshold >= 0:
-        raise MatapInputError(f"--replan-threshold: must be >= 0, got {args.replan_threshold}")
+    if args.replan_threshold is not None and not 0 <= args.replan_threshold < float("inf"):
+        raise MatapInputError(f"--replan-threshold: must be a finite number >= 0, "
+                              f"got {args.replan_threshold}")
     threshold = None if args.plan_once else (
         DEFAULT_THRESHOLD if args.replan_threshold is None else args.replan_threshold)
     from matap import timetable

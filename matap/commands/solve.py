@@ -35,12 +35,19 @@ def add_arguments(p) -> None:
                         "of the time limit) or a matap-plan/1 file (default: the best fast method)")
 
 
+def _hint_file(hint: str | None) -> str | None:
+    """The --hint value when it names an existing file (else it is a method name)."""
+    from pathlib import Path
+
+    return hint if hint and Path(hint).is_file() else None
+
+
 def run(args) -> int:
     from matap import methods as registry
     from matap.commands._common import emit_json, int_range, seed_arg, time_limit_arg
     from matap.commands._methods import check_method
     from matap.instance import Instance
-    from matap.jsonio import check_output_path
+    from matap.jsonio import check_distinct, check_output_path
     from matap.mdp import check_objective
 
     check_objective(args.objective)
@@ -49,6 +56,9 @@ def run(args) -> int:
     int_range("--workers", args.workers, 1, 1024)
     int_range("--samples", args.samples, 1)
     int_range("--iterations", args.iterations, 1)
+    check_distinct({"--out": args.out, "--timetable": args.timetable},
+                   {"INSTANCE": args.instance, "--hint": _hint_file(args.hint),
+                    "--checkpoint": args.checkpoint})
     if args.out:
         check_output_path(args.out)  # before the solve: a bad --out wastes no time
     check_method(args.method, {})  # unknown method: exit 2 before reading anything else

@@ -275,6 +275,9 @@ def run(args) -> int:
     if args.focus_weight != 1.0 and args.teacher != "lookahead-nd":
         raise MatapInputError("--focus-weight: needs --teacher lookahead-nd (the teacher that "
                               "marks the steps)")
+    from matap.jsonio import check_distinct
+
+    check_distinct({"--ship": args.ship}, {"--init": args.init or None})  # keep the start
     check_output_path(out / "last.pt")  # under a file, not writable: one line, before training
     cfg = TrainConfig(
         objective=args.objective, model=args.model, model_overrides=overrides,
