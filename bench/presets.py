@@ -192,5 +192,6 @@ PRESETS = {"default": default, "table1": table1, "gaps": gaps}
 
 def get(name: str) -> Preset:
     if name not in PRESETS:
-        raise MatapInputError(f"preset: unknown preset {name!r} (known: {', '.join(PRESETS)})")
+        known = ", ".join([*PRESETS, "table2", "bks"])  # the last two have their own runners
+        raise MatapInputError(f"preset: unknown preset {name!r} (known: {known}; or a JSON config)")
     return PRESETS[name]()

@@ -88,7 +88,10 @@ def _methods(text: str | None, flag: str = "--methods") -> list[str] | None:
 
     ms = name_list(text, flag)
     for m in ms:
-        registry.get(m)  # unknown or unavailable: one-line error now, not after hours
+        try:
+            registry.get(m)  # unknown or unavailable: one-line error now, not after hours
+        except MatapInputError as e:
+            raise MatapInputError(f"{flag}: {e}") from None
     return ms
 
 

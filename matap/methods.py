@@ -253,13 +253,71 @@ def check_time_limit(time_limit: float | None) -> float | None:
     is a number >= 0."""
     if time_limit is None:
         return None
+    if isinstance(time_limit, (bool, str)):
+        raise MatapInputError(f"time_limit: must be a number of seconds, got {time_limit!r}")
     try:
         t = float(time_limit)
     except (TypeError, ValueError):
         raise MatapInputError(f"time_limit: must be a number of seconds, got {time_limit!r}") from None
-    if math.isnan(t) or t < 0:
-        raise MatapInputError(f"time_limit: must be >= 0 seconds, got {time_limit!r}")
+    if not math.isfinite(t) or t < 0 or t > MAX_TIME_LIMIT:
+        raise MatapInputError(f"time_limit: must be a finite number of seconds in 0 .. "
+                              f"{MAX_TIME_LIMIT:g} (None: no limit), got {time_limit!r}")
     return t
+
+
+MAX_SEED = 2**31 - 1
+"""The largest seed (the command line's range, ``matap.commands._common.MAX_SEED``): solvers
+such as CP-SAT take 32-bit seeds."""
+MAX_TIME_LIMIT = 1e7
+"""The largest time limit in seconds (about 116 days; the command line's cap)."""
+
+
+def check_seed(seed: Any) -> int:
+    """``seed`` as an int; MatapInputError naming it unless it is an integer in 0 ..
+    :data:`MAX_SEED` (numpy integers included, booleans and floats not)."""
+    import numbers
+
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or \
+            not 0 <= int(seed) <= MAX_SEED:
+        raise MatapInputError(f"seed: must be an integer in 0..{MAX_SEED}, got {seed!r}")
+    return int(seed)
+
+
+#: relative tolerance of "a bound not above the value" and "optimal: bound = value"
+BOUND_TOL = 1e-6
+
+
+def _check_result(name: str, res: Result) -> None:
+    """A method's claims that the evaluator cannot re-score, checked (the method's own value
+    was replaced by the evaluator's before this): a status other than ``infeasible`` /
+    ``unknown`` needs a plan and ``infeasible`` none; a bound is a finite number, not above
+    the value (within :data:`BOUND_TOL`), equal to it when the status is ``optimal``. Raises
+    ``RuntimeError`` naming the method (a method's fault: a stored failure in ``bench``)."""
+    st = str(res.status)
+    if res.plan is None:
+        if st in ("optimal", "feasible"):
+            raise RuntimeError(f"method {name} returned status {st} without a plan")
+        res.value = None
+    elif st == "infeasible":
+        raise RuntimeError(f"method {name} returned a feasible plan with status infeasible")
+    if res.bound is None:
+        return
+    try:
+        b = float(res.bound)
+    except (TypeError, ValueError):
+        raise RuntimeError(f"method {name} returned a bound that is not a number: "
+                           f"{res.bound!r}") from None
+    if not math.isfinite(b):
+        raise RuntimeError(f"method {name} returned a bound that is not finite: {res.bound!r}")
+    res.bound = b
+    if res.value is not None:
+        tol = BOUND_TOL * max(1.0, abs(res.value))
+        if b > res.value + tol:
+            raise RuntimeError(f"method {name} returned bound {b:.12g} above its plan's value "
+                               f"{res.value:.12g}")
+        if st == "optimal" and b < res.value - tol:
+            raise RuntimeError(f"method {name} returned status optimal with bound {b:.12g} "
+                               f"below its plan's value {res.value:.12g}")
 
 
 def solve(
@@ -274,16 +332,28 @@ def solve(
     """Run method ``name`` and re-score its plan with the evaluator (the single judge).
 
     ``options`` must be options the method declares (:func:`check_options`). The returned
-    ``value`` is always the evaluator's, ``time_s`` the wall-clock time of the method's call
-    (model building included), ``status`` a :class:`Status` and ``objective`` an
-    :class:`Objective`. A plan the evaluator rejects is an error of the method and raises
-    ``RuntimeError``.
+    ``value`` is always the evaluator's (None without a plan), ``time_s`` the wall-clock time of
+    the method's call (model building included), ``status`` a :class:`Status` and
+    ``objective`` an :class:`Objective`. What the evaluator cannot re-score is checked
+    (:func:`_check_result`): a plan the evaluator rejects, a status that contradicts the plan,
+    a bound that is not finite or lies above the value, a method that is not a Result or calls
+    ``sys.exit`` are errors of the method and raise ``RuntimeError``. ``time_limit`` and
+    ``seed`` are checked as on the command line (MatapInputError).
     """
     objective = as_objective(objective)
     time_limit = check_time_limit(time_limit)
+    seed = check_seed(seed)
+    if not isinstance(inst, Instance):
+        raise MatapInputError(f"instance: expected a matap Instance (matap.load), got "
+                              f"{type(inst).__name__}")
     fn = check_options(name, options).function
     t0 = time.perf_counter()
-    res = fn(inst, objective, time_limit=time_limit, seed=seed, **options)
+    try:
+        res = fn(inst, objective, time_limit=time_limit, seed=seed, **options)
+    except SystemExit as e:  # a method must not end the process (a plug-in's sys.exit)
+        raise RuntimeError(f"method {name} called sys.exit({e.code!r})") from None
+    if not isinstance(res, Result):
+        raise RuntimeError(f"method {name} returned {type(res).__name__}, not a Result")
     res.time_s = time.perf_counter() - t0
     res.method = name
     res.objective = objective
@@ -297,6 +367,9 @@ def solve(
             method=name, objective=str(objective), status=str(res.status), value=res.value,
             bound=res.bound, time_s=round(res.time_s, 6), seed=seed,
         )
+    _check_result(name, res)
+    if res.plan is not None:
+        res.plan = res.plan.with_meta(bound=res.bound)
     return res
 
 

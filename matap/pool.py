@@ -53,12 +53,14 @@ def die_with_parent(parent: int) -> None:
 
 def pool_map(fn, arg_tuples: list[tuple], workers: int) -> Iterator:
     """``fn(*args)`` for each tuple in a process pool, results in completion order, with at most
-    2 jobs per worker queued (so an interrupt loses little).
+    2 jobs per worker queued (so an interrupt loses little); never more workers than jobs.
 
     The workers ignore Ctrl-C and die with this process (even by SIGKILL); when the caller stops
     early (an interrupt, an error, or closing the generator), the workers and the processes they
     started are killed at once and the jobs in flight are lost (no result for them).
     """
+    arg_tuples = list(arg_tuples)
+    workers = max(1, min(int(workers), len(arg_tuples)))  # never more processes than jobs
     pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
                                initargs=(os.getpid(),))
     finished_ok = False

@@ -137,3 +137,46 @@ def test_samples_in_blocks_give_the_same_plan(objective: str) -> None:
     assert one.meta["chosen"] == blocks.meta["chosen"]
     assert one.value == blocks.value
     assert [s.tolist() for s in one.plan.sequences] == [s.tolist() for s in blocks.plan.sequences]
+
+
+TRAIN = ["train", "--objective", "cmax", "--instances", "2", "--tickets", "2", "--agents",
+         "DR=1,HW=1,WR=1,WS=1", "--epochs", "1", "--val", "0", "--no-progress", "--model", "tiny"]
+
+
+@pytest.mark.parametrize("extra,name", [
+    (["--threads", "0"], "--threads"), (["--heads", "3"], "--dim"), (["--layers", "0"], "--layers"),
+    (["--dim", "0"], "--dim"), (["--reencode", "0"], "--reencode"), (["--val", "-1"], "--val"),
+    (["--val-every", "0"], "--val-every"), (["--imitation-time", "nan"], "--imitation-time"),
+    (["--polish-time", "-1"], "--polish-time"), (["--teacher-workers", "100000"], "--teacher-workers"),
+    (["--agents", "DR=1,HW=1,WR=1,WS=1;"], "--agents"), (["--ship", "afile/x.pt"], "afile"),
+    (["--ship", "."], "--ship"), (["--init", "notackpt.pt"], "--init")])
+def test_bad_train_flags_are_one_line_before_anything_is_written(tmp_path, extra, name):
+    pytest.importorskip("torch")
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "notackpt.pt").write_text("not a checkpoint")
+    r = matap(*TRAIN, "--out", "run", *extra, cwd=tmp_path)
+    assert_one_line_error(r, name)
+    assert not (tmp_path / "run").exists()
+
+
+def test_train_out_empty_is_refused(tmp_path):
+    pytest.importorskip("torch")
+    r = matap(*TRAIN, "--out", "", cwd=tmp_path)
+    assert_one_line_error(r, "--out", "empty")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_the_pool_never_starts_more_workers_than_jobs(monkeypatch):
+    """--teacher-workers 100000 on two entries started thousands of processes."""
+    import matap.pool as pool
+
+    seen = []
+    real = pool.ProcessPoolExecutor
+
+    def recording(*a, max_workers=None, **k):
+        seen.append(max_workers)
+        return real(*a, max_workers=max_workers, **k)
+
+    monkeypatch.setattr(pool, "ProcessPoolExecutor", recording)
+    assert sorted(pool.pool_map(abs, [(-1,), (-2,)], 64)) == [1, 2]
+    assert seen == [2]

@@ -135,3 +135,93 @@ def test_solve_warns_when_the_method_found_no_plan_to_write(tmp_path):
                         "matap_nothing:solve", "--objective", "cmax"],
                        capture_output=True, text=True, env=env)
     assert r.returncode == 0 and r.stderr == ""  # nothing asked to be written: no warning
+
+
+_LIARS = '''
+import sys
+import numpy as np
+from matap import Result, State, Status
+
+def _plan(inst, objective):
+    s = State(inst, safe=True)
+    while not s.done:
+        t = int(np.flatnonzero(s.valid_tasks())[0])
+        s.step(t, s.earliest_agents(t))
+    return s.plan(), s.objective_value(objective)
+
+def good(inst, objective, *, time_limit=None, seed=0):
+    p, v = _plan(inst, objective)
+    return Result("good", objective, p, v + 1000.0, None, Status.FEASIBLE, 0.0)  # value re-scored
+
+def noplan_value(inst, objective, *, time_limit=None, seed=0):
+    return Result("x", objective, None, 1.0, 1.0, Status.OPTIMAL, 0.0)
+
+def bound_above(inst, objective, *, time_limit=None, seed=0):
+    p, v = _plan(inst, objective)
+    return Result("x", objective, p, v, 10 * v + 100, Status.OPTIMAL, 0.0)
+
+def optimal_below(inst, objective, *, time_limit=None, seed=0):
+    p, v = _plan(inst, objective)
+    return Result("x", objective, p, v, -1e300, Status.OPTIMAL, 0.0)
+
+def nan_bound(inst, objective, *, time_limit=None, seed=0):
+    p, v = _plan(inst, objective)
+    return Result("x", objective, p, float("nan"), float("nan"), Status.FEASIBLE, 0.0)
+
+def claims_infeasible(inst, objective, *, time_limit=None, seed=0):
+    p, v = _plan(inst, objective)
+    return Result("x", objective, p, v, None, Status.INFEASIBLE, 0.0)
+
+def exits(inst, objective, *, time_limit=None, seed=0):
+    sys.exit(0)
+
+def not_a_result(inst, objective, *, time_limit=None, seed=0):
+    return {"value": 1.0}
+'''
+
+
+@pytest.mark.parametrize("fn,why", [
+    ("noplan_value", "without a plan"), ("bound_above", "above its plan's value"),
+    ("optimal_below", "status optimal with bound"), ("nan_bound", "not finite"),
+    ("claims_infeasible", "status infeasible"), ("exits", "sys.exit(0)"),
+    ("not_a_result", "not a Result")])
+def test_a_plugins_claims_are_checked_not_trusted(tmp_path, monkeypatch, fn, why):
+    """The evaluator re-scores a plug-in's plan; what it cannot re-score (a value without a plan,
+    a bound, a status) is checked, and a contradiction is the method's error."""
+    (tmp_path / "matap_liars.py").write_text(_LIARS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    inst = matap.load(EXAMPLE)
+    good = matap.solve(inst, "matap_liars:good", "cmax")
+    assert good.value == pytest.approx(matap.evaluate(inst, good.plan).cmax)
+    with pytest.raises(RuntimeError, match=re.escape(why)):
+        matap.solve(inst, f"matap_liars:{fn}", "cmax")
+
+
+def test_a_lying_plugin_is_a_stored_failure_and_the_bench_goes_on(tmp_path):
+    (tmp_path / "matap_liars.py").write_text(_LIARS)
+    inst_dir = tmp_path / "inst"
+    inst_dir.mkdir()
+    (inst_dir / EXAMPLE.name).write_bytes(EXAMPLE.read_bytes())
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    r = subprocess.run([sys.executable, "-m", "matap", "bench", "--instances", str(inst_dir),
+                        "--methods", "fcfs,matap_liars:nan_bound,matap_liars:exits,matap_liars:good",
+                        "--objective", "cmax", "--out", str(tmp_path / "out"), "--no-progress"],
+                       capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 1 and "Traceback" not in r.stderr  # failures reported, the run finished
+    import csv
+
+    rows = {row["method"]: row for row in csv.DictReader((tmp_path / "out" / "results.csv").open())}
+    assert set(rows) == {"fcfs", "matap_liars:nan_bound", "matap_liars:exits", "matap_liars:good"}
+    for m in ("matap_liars:nan_bound", "matap_liars:exits"):
+        assert rows[m]["status"] == "unknown" and rows[m]["value"] == "" and rows[m]["error"]
+    assert (tmp_path / "out" / "report.md").exists()
+
+
+@pytest.mark.parametrize("kw,what", [
+    ({"time_limit": float("inf")}, "time_limit"), ({"time_limit": True}, "time_limit"),
+    ({"time_limit": "1"}, "time_limit"), ({"seed": -1}, "seed"), ({"seed": 1.5}, "seed"),
+    ({"seed": None}, "seed"), ({"seed": 2**40}, "seed")])
+def test_the_api_checks_time_limits_and_seeds_like_the_command_line(kw, what):
+    inst = matap.load(EXAMPLE)
+    with pytest.raises(matap.MatapInputError, match=what):
+        matap.solve(inst, "fcfs", "cmax", **kw)

@@ -144,8 +144,21 @@ def _run_recipe(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise MatapInputError(f"--out: {args.out} is a file (train writes a run folder)")
-    if args.teacher_workers < 1:
-        raise MatapInputError(f"--teacher-workers: must be >= 1, got {args.teacher_workers}")
+    if not 1 <= args.teacher_workers <= MAX_TEACHER_WORKERS:
+        raise MatapInputError(f"--teacher-workers: must be in 1 .. {MAX_TEACHER_WORKERS}, "
+                              f"got {args.teacher_workers}")
+    for flag, v, lo in (("--layers", args.layers, 1), ("--dim", args.dim, 1),
+                        ("--heads", args.heads, 1), ("--reencode", args.reencode, 1),
+                        ("--threads", args.threads, 1), ("--val", args.val, 0),
+                        ("--val-every", args.val_every, 1)):
+        if v is not None and v < lo:
+            raise MatapInputError(f"{flag}: must be >= {lo}, got {v}")
+    for flag, v in (("--imitation-time", args.imitation_time),
+                    ("--polish-time", args.polish_time)):
+        if v is not None and not 0 <= v < float("inf"):
+            raise MatapInputError(f"{flag}: must be a finite number of seconds >= 0, got {v}")
+    if args.out == "" or (args.ship is not None and args.ship == ""):
+        raise MatapInputError(f"{'--out' if args.out == '' else '--ship'}: empty path")
     extra = (["--device", args.device] if args.device else []) \
         + (["--no-progress"] if args.no_progress else []) \
         + (["--teacher-workers", str(args.teacher_workers)] if args.teacher_workers > 1 else [])
@@ -159,6 +172,10 @@ def _run_recipe(args) -> int:
     for b in best:
         print(b, file=sys.stdout)
     return 0
+
+
+MAX_TEACHER_WORKERS = 256
+"""The most teacher processes (`--teacher-workers`; never more than the entries to compute)."""
 
 
 def run(args) -> int:
@@ -199,8 +216,21 @@ def run(args) -> int:
     nonneg_int("--lookahead-width", args.lookahead_width)
     nonneg_int("--lookahead-passes", args.lookahead_passes)
     nonneg_int("--improve-passes", args.improve_passes)
-    if args.teacher_workers < 1:
-        raise MatapInputError(f"--teacher-workers: must be >= 1, got {args.teacher_workers}")
+    if not 1 <= args.teacher_workers <= MAX_TEACHER_WORKERS:
+        raise MatapInputError(f"--teacher-workers: must be in 1 .. {MAX_TEACHER_WORKERS}, "
+                              f"got {args.teacher_workers}")
+    for flag, v, lo in (("--layers", args.layers, 1), ("--dim", args.dim, 1),
+                        ("--heads", args.heads, 1), ("--reencode", args.reencode, 1),
+                        ("--threads", args.threads, 1), ("--val", args.val, 0),
+                        ("--val-every", args.val_every, 1)):
+        if v is not None and v < lo:
+            raise MatapInputError(f"{flag}: must be >= {lo}, got {v}")
+    for flag, v in (("--imitation-time", args.imitation_time),
+                    ("--polish-time", args.polish_time)):
+        if v is not None and not 0 <= v < float("inf"):
+            raise MatapInputError(f"{flag}: must be a finite number of seconds >= 0, got {v}")
+    if args.out == "" or (args.ship is not None and args.ship == ""):
+        raise MatapInputError(f"{'--out' if args.out == '' else '--ship'}: empty path")
     if args.improve_passes and not (args.nondelay and args.follow):
         raise MatapInputError("--improve-passes: needs --nondelay and --follow (it improves the "
                               "teacher's non-delay order)")
@@ -210,9 +240,10 @@ def run(args) -> int:
     if not 0.0 <= args.focus <= 1.0:
         raise MatapInputError(f"--focus: must be in [0, 1], got {args.focus}")
     seed_arg("--seed", args.seed)
-    agent_list = [parse_agents(a) for a in str(args.agents).split(";") if a.strip()]
-    if not agent_list:
-        raise MatapInputError(f"--agents: empty, got {args.agents!r}")
+    items = str(args.agents).split(";")
+    if any(not a.strip() for a in items):
+        raise MatapInputError(f"--agents: an empty set of agents between ';', got {args.agents!r}")
+    agent_list = [parse_agents(a) for a in items]
     try:
         ticket_list = [int(t) for t in str(args.tickets).split(",") if t.strip()]
     except ValueError:
@@ -255,7 +286,9 @@ def run(args) -> int:
             raise MatapInputError(f"--agent-choice: must be one of {', '.join(AGENT_CHOICES)}, "
                                   f"got {args.agent_choice!r}")
         overrides["agents"] = args.agent_choice
-    make_config(args.model, **overrides)  # unknown configuration: exit 2
+    mc = make_config(args.model, **overrides)  # unknown configuration: exit 2
+    if mc.dim % mc.heads:
+        raise MatapInputError(f"--dim: must be a multiple of --heads ({mc.heads}), got {mc.dim}")
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     if device not in ("cpu", "cuda") or (device == "cuda" and not torch.cuda.is_available()):
         raise MatapInputError(f"--device: must be cpu or cuda (when present), got {device!r}")
@@ -278,6 +311,11 @@ def run(args) -> int:
     from matap.jsonio import check_distinct
 
     check_distinct({"--ship": args.ship}, {"--init": args.init or None})  # keep the start
+    if args.ship:
+        if Path(args.ship).is_dir():
+            raise MatapInputError(f"--ship: {args.ship} is a folder, expected a .pt file name")
+        check_output_path(args.ship)  # under a file, not writable: one line, before training
+    created = not out.exists()
     check_output_path(out / "last.pt")  # under a file, not writable: one line, before training
     cfg = TrainConfig(
         objective=args.objective, model=args.model, model_overrides=overrides,
@@ -298,8 +336,13 @@ def run(args) -> int:
     command = getattr(args, "stage_command", None) or (
         ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py"))
         else list(sys.argv))
-    path = train(cfg, args.out, resume=args.resume, progress=not args.no_progress,
-                 log=lambda m: print(m, file=sys.stderr), command=command)
+    try:
+        path = train(cfg, args.out, resume=args.resume, progress=not args.no_progress,
+                     log=lambda m: print(m, file=sys.stderr), command=command)
+    except MatapInputError:
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # refused before anything was written (a bad --init): leave no folder
+        raise
     if args.ship:
         from pathlib import Path
 
