@@ -883,6 +883,28 @@ def _by_seed(path: Path) -> dict[int, dict]:
     return out
 
 
+#: what a new run replaces in its folder (the teacher caches are reused, not replaced)
+RUN_FILES = ("last.pt", "best.pt", "log.csv")
+
+
+def keep_previous_run(out: Path) -> Path | None:
+    """Move the checkpoints and log of an earlier run in ``out`` (:data:`RUN_FILES`) into
+    ``out/replaced/N`` (the first free N) before a new run, which is not resumed, would write
+    over them; returns that folder, or None when there was nothing to keep. Nothing a run wrote
+    is lost by running again without ``--resume``."""
+    present = [out / f for f in RUN_FILES if (out / f).exists()]
+    if not present:
+        return None
+    k = 1
+    while (out / "replaced" / str(k)).exists():
+        k += 1
+    dest = out / "replaced" / str(k)
+    dest.mkdir(parents=True)
+    for f in present:
+        f.replace(dest / f.name)
+    return dest
+
+
 def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: bool = True,
           log=print, command: list[str] | None = None) -> Path:
     """Run (or resume) a training; returns the path of the final checkpoint ``last.pt``."""
@@ -894,6 +916,11 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
     _set_seeds(cfg.seed)
     dev = cfg.device
     ckpt = out / "last.pt"
+    if not resume:
+        kept = keep_previous_run(out)
+        if kept is not None:
+            log(f"starting over: the previous run's checkpoints and log are kept in {kept} "
+                "(--resume continues a run instead)")
     mcfg = make_config(cfg.model, n_skills=4, **cfg.model_overrides)
     model = PolicyNet(mcfg).to(dev)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)

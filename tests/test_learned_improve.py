@@ -194,3 +194,16 @@ def test_fit_check_scores_a_runs_checkpoint_on_its_own_plans(tmp_path, capsys) -
     assert fit_check.main([str(tmp_path / "r"), str(tmp_path / "r" / "last.pt")]) == 0
     assert "greedy" in capsys.readouterr().out
     assert fit_check.main([str(tmp_path / "none"), "x.pt"]) == 2
+
+
+def test_a_rerun_without_resume_keeps_the_previous_runs_checkpoints(tmp_path) -> None:
+    """Running a finished run's command again starts over (reusing the teacher caches) and
+    keeps the earlier checkpoints and log in replaced/1, replaced/2, ...: nothing is lost."""
+    _run(tmp_path / "r", 1)
+    first = {f: (tmp_path / "r" / f).read_bytes() for f in ("last.pt", "log.csv")}
+    _run(tmp_path / "r", 1)
+    _run(tmp_path / "r", 1)
+    for k in (1, 2):
+        assert (tmp_path / "r" / "replaced" / str(k) / "last.pt").exists()
+    assert {f: (tmp_path / "r" / "replaced" / "1" / f).read_bytes() for f in first} == first
+    assert (tmp_path / "r" / "last.pt").exists() and not (tmp_path / "r" / "replaced" / "3").exists()
