@@ -939,7 +939,12 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         random.setstate(ck["rng"]["python"])
         log(f"resumed from {ckpt} at step {state['step']}, round {state['round']}")
     elif cfg.init:
-        init_model, _ = load_model(cfg.init, dev, name="--init")
+        init_model, init_ck = load_model(cfg.init, dev, name="--init")
+        if init_ck.get("objective") not in (None, cfg.objective):
+            from matap.errors import MatapInputError
+
+            raise MatapInputError(f"--init: {cfg.init!r} was trained for objective "
+                                  f"{init_ck['objective']}, this run is {cfg.objective}")
         a, b = init_model.cfg.to_dict(), mcfg.to_dict()
         if {**a, "features": b["features"], "agents": b["agents"]} != b \
                 or a["features"] > b["features"]:

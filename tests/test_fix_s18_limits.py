@@ -180,3 +180,12 @@ def test_the_pool_never_starts_more_workers_than_jobs(monkeypatch):
     monkeypatch.setattr(pool, "ProcessPoolExecutor", recording)
     assert sorted(pool.pool_map(abs, [(-1,), (-2,)], 64)) == [1, 2]
     assert seen == [2]
+
+
+def test_train_init_from_another_objective_is_refused(tmp_path):
+    pytest.importorskip("torch")
+    ck = Path(__file__).resolve().parents[1] / "learned" / "checkpoints" / "cmax-nd.pt"
+    args = [a if a != "cmax" else "csum" for a in TRAIN]
+    r = matap(*args, "--out", "run", "--init", str(ck), cwd=tmp_path)
+    assert_one_line_error(r, "--init", "objective cmax", "csum")
+    assert not (tmp_path / "run").exists()
