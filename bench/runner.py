@@ -18,6 +18,7 @@ import math
 import time
 import traceback
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from itertools import chain
 from pathlib import Path
@@ -415,22 +416,49 @@ class Runner:
             yield from pool_map(run_job, [(j, instances[j.instance]) for j in todo], self.workers)
 
 
-def _dask_execute(scheduler: Any, todo: list[Job], instances: dict[str, Instance]):
+def connect_scheduler(scheduler: Any):
+    """A Dask ``Client`` for ``scheduler`` (an address like ``tcp://host:8786``, or a Client,
+    returned as it is); one line naming ``--scheduler`` when Dask is missing, the address is
+    malformed or the scheduler cannot be reached (10 s)."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise MatapInputError(
             "--scheduler: Dask distributed is not installed (pip install 'dask[distributed]')"
         ) from None
+    if isinstance(scheduler, Client):
+        return scheduler
     if isinstance(scheduler, str) and not scheduler.startswith(("tcp://", "tls://", "inproc://",
                                                                 "ws://", "wss://", "ucx://")):
         raise MatapInputError(f"--scheduler: expected an address like tcp://host:8786, "
                               f"got {scheduler!r}")
-    own = not isinstance(scheduler, Client)
     try:
-        client = Client(scheduler, timeout="10s") if own else scheduler
+        return Client(scheduler, timeout="10s")
     except (OSError, ValueError, TypeError) as e:
         raise MatapInputError(f"--scheduler: cannot reach {scheduler!r} ({e})") from None
+
+
+@contextmanager
+def scheduler_client(scheduler: Any) -> Iterator[Any]:
+    """:func:`connect_scheduler` as a context (closed at the end); None stays None. The
+    ``bench`` command connects before its output folder is touched, so an unreachable
+    scheduler leaves nothing behind."""
+    if scheduler is None:
+        yield None
+        return
+    client = connect_scheduler(scheduler)
+    try:
+        yield client
+    finally:
+        if client is not scheduler:
+            client.close()
+
+
+def _dask_execute(scheduler: Any, todo: list[Job], instances: dict[str, Instance]):
+    from distributed import as_completed
+
+    client = connect_scheduler(scheduler)
+    own = client is not scheduler
     try:
         scattered = {name: client.scatter(instances[name], broadcast=False)
                      for name in sorted({j.instance for j in todo})}

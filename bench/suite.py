@@ -31,7 +31,7 @@ from matap.instance import Instance
 
 from . import presets as P
 from .report import Block, write_report
-from .runner import Job, Runner, instance_key
+from .runner import Job, Runner, instance_key, scheduler_client
 
 
 def _load_dir(d: Path, flag: str = "--instances") -> dict[str, Path]:
@@ -352,8 +352,9 @@ def run(args) -> int:
                for spec, instances in zip(specs, loaded, strict=True)]
     _check_one_setting_per_job(specs, planned)
     _probe_options(specs, loaded, args.seed, workers if args.scheduler is None else 1)
-    with Runner(out, workers=workers, scheduler=args.scheduler,
-                progress=not args.no_progress, redo=redo) as runner:
+    with scheduler_client(args.scheduler) as client, \
+            Runner(out, workers=workers, scheduler=client,
+                   progress=not args.no_progress, redo=redo) as runner:
         blocks = []
         for spec, instances, jobs in zip(specs, loaded, planned, strict=True):
             runner.verify(jobs, instances)  # stored rows re-scored: those not backed run again

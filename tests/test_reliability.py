@@ -894,3 +894,11 @@ def test_a_truth_file_with_other_structure_names_the_key_and_where(work: Path):
     r = matap("simulate", "i.json", "--truth", "t.json", "--method", "fcfs", "--objective", "cmax",
               cwd=work)
     assert r.returncode == 2 and "true times:" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_an_unreachable_scheduler_leaves_no_folder(insts: Path, tmp_path: Path):
+    """The bench connects to --scheduler before it touches its output folder."""
+    r = matap("bench", "--instances", str(insts), "--methods", "fcfs", "--objective", "cmax",
+              "--out", "bs", "--scheduler", "tcp://127.0.0.1:1", "--no-progress", cwd=tmp_path)
+    assert_one_line_error(r, "--scheduler", "cannot reach")
+    assert not (tmp_path / "bs").exists()
