@@ -15,6 +15,7 @@ come back with the result and are written here.
 from __future__ import annotations
 
 import math
+import sys
 import time
 import traceback
 from collections.abc import Iterable, Iterator
@@ -347,8 +348,6 @@ class Runner:
         if bad:
             self.store.discard(bad)
             (inst, m, o), why = next(iter(bad.items()))
-            import sys
-
             sys.stderr.write(f"matap bench: warning: {str(self.csv_path)!r}: {len(bad)} stored "
                              f"row(s) not backed by their plans are computed again (first: "
                              f"{inst!r} {m} {o}: {why})\n")

@@ -430,15 +430,6 @@ def _read_text(path: Path) -> str:
         return f.read()
 
 
-def parse_line(line: str) -> list[str] | None:
-    """The fields of one CSV line without a newline in it; None when it cannot be read. Whole
-    tables are read with :func:`parse_table` (their quoted fields may span lines)."""
-    try:
-        return next(csv.reader([line]), [])
-    except csv.Error:
-        return None
-
-
 def _cell(v: Any) -> str:
     """A CSV cell: floats without binary noise (12 significant digits), None as empty."""
     if v is None:

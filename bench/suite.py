@@ -407,20 +407,18 @@ class _Spec:
 
 def _jobs(spec: _Spec, instances: dict[str, Instance], iterations: int | None,
           seed: int) -> list[Job]:
-    """The jobs of one block: every instance x method x objective once (a method or objective
-    named twice counts once, in the order of its first mention), each with the block's time
+    """The jobs of one block: every instance x method x objective (the names are unique: made so
+    where they are read, :func:`name_list` and :func:`_config`), each with the block's time
     limit (or its method's own), ``seed`` and the method's options (``iterations`` added for
     the methods that have an iteration mode when ``--iterations`` is given)."""
     lim = dict(spec.method_limits)
-    methods = list(dict.fromkeys(spec.methods))
-    objectives = list(dict.fromkeys(spec.objectives))
     jobs = []
     for k in instances:
-        for m in methods:
+        for m in spec.methods:
             o_m = dict(spec.options.get(m, {}))
             if iterations is not None and _has_option(m, "iterations"):
                 o_m["iterations"] = iterations
-            for o in objectives:
+            for o in spec.objectives:
                 jobs.append(Job(k, m, o, lim.get(m, spec.time_limit), seed,
                                 tuple(sorted(o_m.items()))))
     return jobs

@@ -112,9 +112,6 @@ def explicit_matrix(fmt: str, n: int, numbers: list[float], where: str = "file")
     else:
         # lower triangle by rows == upper triangle by columns
         pairs = [(i, j) for i in range(n) for j in range(0, i + 1 if diag else i)]
-    if len(numbers) != len(pairs):
-        raise FormatError(where, f"{fmt} with dimension {n} needs {len(pairs)} numbers, "
-                                 f"found {len(numbers)}")
     for (i, j), w in zip(pairs, numbers, strict=True):
         m[i, j] = m[j, i] = w
     if not diag:

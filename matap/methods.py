@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from functools import cache
 from typing import Any, Protocol
 
+from matap.commands._common import MAX_TIME_LIMIT, seed_arg
 from matap.enums import Objective, Status, as_objective
 from matap.errors import MatapInputError, OptionError
 from matap.instance import Instance
@@ -265,24 +266,6 @@ def check_time_limit(time_limit: float | None) -> float | None:
     return t
 
 
-MAX_SEED = 2**31 - 1
-"""The largest seed (the command line's range, ``matap.commands._common.MAX_SEED``): solvers
-such as CP-SAT take 32-bit seeds."""
-MAX_TIME_LIMIT = 1e7
-"""The largest time limit in seconds (about 116 days; the command line's cap)."""
-
-
-def check_seed(seed: Any) -> int:
-    """``seed`` as an int; MatapInputError naming it unless it is an integer in 0 ..
-    :data:`MAX_SEED` (numpy integers included, booleans and floats not)."""
-    import numbers
-
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or \
-            not 0 <= int(seed) <= MAX_SEED:
-        raise MatapInputError(f"seed: must be an integer in 0..{MAX_SEED}, got {seed!r}")
-    return int(seed)
-
-
 #: relative tolerance of "a bound not above the value" and "optimal: bound = value"
 BOUND_TOL = 1e-6
 
@@ -342,7 +325,7 @@ def solve(
     """
     objective = as_objective(objective)
     time_limit = check_time_limit(time_limit)
-    seed = check_seed(seed)
+    seed = seed_arg("seed", seed)
     if not isinstance(inst, Instance):
         raise MatapInputError(f"instance: expected a matap Instance (matap.load), got "
                               f"{type(inst).__name__}")
@@ -363,13 +346,12 @@ def solve(
         if not sch.feasible:
             raise RuntimeError(f"method {name} returned an infeasible plan: {sch.reason}")
         res.value = sch.objective(objective)
+    _check_result(name, res)
+    if res.plan is not None:
         res.plan = res.plan.with_meta(
             method=name, objective=str(objective), status=str(res.status), value=res.value,
             bound=res.bound, time_s=round(res.time_s, 6), seed=seed,
         )
-    _check_result(name, res)
-    if res.plan is not None:
-        res.plan = res.plan.with_meta(bound=res.bound)
     return res
 
 

@@ -77,9 +77,12 @@ def time_limit_arg(name: str, value: Any) -> float | None:
 
 def seed_arg(name: str, value: Any) -> int:
     """A seed: an integer in 0 .. MAX_SEED (one range for every command and method)."""
-    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SEED:
+    import numbers
+
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or \
+            not 0 <= int(value) <= MAX_SEED:
         raise MatapInputError(f"{name}: must be an integer in 0..{MAX_SEED}, got {value!r}")
-    return value
+    return int(value)
 
 
 def int_range(name: str, value: int | None, lo: int, hi: int | None = None) -> int | None:

@@ -144,21 +144,7 @@ def _run_recipe(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise MatapInputError(f"--out: {args.out} is a file (train writes a run folder)")
-    if not 1 <= args.teacher_workers <= MAX_TEACHER_WORKERS:
-        raise MatapInputError(f"--teacher-workers: must be in 1 .. {MAX_TEACHER_WORKERS}, "
-                              f"got {args.teacher_workers}")
-    for flag, v, lo in (("--layers", args.layers, 1), ("--dim", args.dim, 1),
-                        ("--heads", args.heads, 1), ("--reencode", args.reencode, 1),
-                        ("--threads", args.threads, 1), ("--val", args.val, 0),
-                        ("--val-every", args.val_every, 1)):
-        if v is not None and v < lo:
-            raise MatapInputError(f"{flag}: must be >= {lo}, got {v}")
-    for flag, v in (("--imitation-time", args.imitation_time),
-                    ("--polish-time", args.polish_time)):
-        if v is not None and not 0 <= v < float("inf"):
-            raise MatapInputError(f"{flag}: must be a finite number of seconds >= 0, got {v}")
-    if args.out == "" or (args.ship is not None and args.ship == ""):
-        raise MatapInputError(f"{'--out' if args.out == '' else '--ship'}: empty path")
+    _check_ranges(args)
     extra = (["--device", args.device] if args.device else []) \
         + (["--no-progress"] if args.no_progress else []) \
         + (["--teacher-workers", str(args.teacher_workers)] if args.teacher_workers > 1 else [])
@@ -176,6 +162,28 @@ def _run_recipe(args) -> int:
 
 MAX_TEACHER_WORKERS = 256
 """The most teacher processes (`--teacher-workers`; never more than the entries to compute)."""
+
+
+def _check_ranges(args) -> None:
+    """The ranges of the numeric and path flags that ``train`` and ``train --recipe`` both take
+    (one line naming the flag, before anything is written)."""
+    from matap.errors import MatapInputError
+
+    if not 1 <= args.teacher_workers <= MAX_TEACHER_WORKERS:
+        raise MatapInputError(f"--teacher-workers: must be in 1 .. {MAX_TEACHER_WORKERS}, "
+                              f"got {args.teacher_workers}")
+    for flag, v, lo in (("--layers", args.layers, 1), ("--dim", args.dim, 1),
+                        ("--heads", args.heads, 1), ("--reencode", args.reencode, 1),
+                        ("--threads", args.threads, 1), ("--val", args.val, 0),
+                        ("--val-every", args.val_every, 1)):
+        if v is not None and v < lo:
+            raise MatapInputError(f"{flag}: must be >= {lo}, got {v}")
+    for flag, v in (("--imitation-time", args.imitation_time),
+                    ("--polish-time", args.polish_time)):
+        if v is not None and not 0 <= v < float("inf"):
+            raise MatapInputError(f"{flag}: must be a finite number of seconds >= 0, got {v}")
+    if args.out == "" or (args.ship is not None and args.ship == ""):
+        raise MatapInputError(f"{'--out' if args.out == '' else '--ship'}: empty path")
 
 
 def run(args) -> int:
@@ -216,21 +224,7 @@ def run(args) -> int:
     nonneg_int("--lookahead-width", args.lookahead_width)
     nonneg_int("--lookahead-passes", args.lookahead_passes)
     nonneg_int("--improve-passes", args.improve_passes)
-    if not 1 <= args.teacher_workers <= MAX_TEACHER_WORKERS:
-        raise MatapInputError(f"--teacher-workers: must be in 1 .. {MAX_TEACHER_WORKERS}, "
-                              f"got {args.teacher_workers}")
-    for flag, v, lo in (("--layers", args.layers, 1), ("--dim", args.dim, 1),
-                        ("--heads", args.heads, 1), ("--reencode", args.reencode, 1),
-                        ("--threads", args.threads, 1), ("--val", args.val, 0),
-                        ("--val-every", args.val_every, 1)):
-        if v is not None and v < lo:
-            raise MatapInputError(f"{flag}: must be >= {lo}, got {v}")
-    for flag, v in (("--imitation-time", args.imitation_time),
-                    ("--polish-time", args.polish_time)):
-        if v is not None and not 0 <= v < float("inf"):
-            raise MatapInputError(f"{flag}: must be a finite number of seconds >= 0, got {v}")
-    if args.out == "" or (args.ship is not None and args.ship == ""):
-        raise MatapInputError(f"{'--out' if args.out == '' else '--ship'}: empty path")
+    _check_ranges(args)
     if args.improve_passes and not (args.nondelay and args.follow):
         raise MatapInputError("--improve-passes: needs --nondelay and --follow (it improves the "
                               "teacher's non-delay order)")
@@ -292,7 +286,7 @@ def run(args) -> int:
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     if device not in ("cpu", "cuda") or (device == "cuda" and not torch.cuda.is_available()):
         raise MatapInputError(f"--device: must be cpu or cuda (when present), got {device!r}")
-    from matap.jsonio import check_output_path
+    from matap.jsonio import OutputError, check_output_path
 
     nd_teachers = ("best-nd", "sample-nd", "opt-nd", "lookahead-nd")
     if args.follow and not (args.nondelay and args.teacher in nd_teachers):
@@ -312,9 +306,10 @@ def run(args) -> int:
 
     check_distinct({"--ship": args.ship}, {"--init": args.init or None})  # keep the start
     if args.ship:
-        if Path(args.ship).is_dir():
-            raise MatapInputError(f"--ship: {args.ship} is a folder, expected a .pt file name")
-        check_output_path(args.ship)  # under a file, not writable: one line, before training
+        try:  # a folder, under a file, not writable: one line, before training
+            check_output_path(args.ship)
+        except OutputError as e:
+            raise MatapInputError(f"--ship: {e}") from None
     created = not out.exists()
     check_output_path(out / "last.pt")  # under a file, not writable: one line, before training
     cfg = TrainConfig(
