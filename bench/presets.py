@@ -13,8 +13,10 @@ from pathlib import Path
 
 from matap.errors import MatapInputError
 
-#: the fast methods every preset runs (the paper's rules, greedy, local search)
-FAST_METHODS = ["fcfs", "spt", "lpt", "greedy", "ls"]
+#: the fast methods every preset but ``table1`` runs (the paper's rules, greedy, the pilot
+#: method, local search); ``table1`` runs every reading instead of ``pilot`` (a cost growing
+#: like n^3: its own study, ``python -m matap.bench.studies.pilot``, reports/pilot/)
+FAST_METHODS = ["fcfs", "spt", "lpt", "greedy", "pilot", "ls"]
 #: the three readings of the paper's rules (heuristics/rules.py, docs/heuristics.md)
 READINGS = ["fcfs", "spt", "lpt", "fcfs-append", "spt-append", "lpt-append",
             "fcfs-nd", "spt-nd", "lpt-nd"]
@@ -135,7 +137,8 @@ def default() -> Preset:
     return Preset(
         "default",
         "proven optima on small instances (all exact methods, gaps of every other method) and "
-        "paper-sized instances (rules, greedy, ls, CP-SAT with a short limit, learned policy)",
+        "paper-sized instances (rules, greedy, pilot, ls, CP-SAT with a short limit, learned "
+        "policy)",
         (
             Part("small instances, proven optima (3 tickets, 2/2/1/1 agents)", small,
                  tuple(EXACT) + _constructive(), time_limit=30.0, method_limits=(("ls", 1.0),)),

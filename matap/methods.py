@@ -84,6 +84,7 @@ METHODS: dict[str, str] = {
     "spt-nd": "matap.heuristics.rules:solve_spt_nd",
     "lpt-nd": "matap.heuristics.rules:solve_lpt_nd",
     "greedy": "matap.heuristics.greedy:solve",
+    "pilot": "matap.heuristics.pilot:solve",  # rollout of the -nd rule over every candidate
     "ls": "matap.heuristics.local_search:solve",
     # exact models (formulations/)
     "enum": "matap.formulations.enum:solve",

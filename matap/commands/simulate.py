@@ -14,8 +14,8 @@ DEFAULT_THRESHOLD = 10.0
 def add_arguments(p) -> None:
     p.add_argument("instance", help="matap-instance/1 file: its times are the estimates")
     p.add_argument("--method", required=True,
-                   help="any method of matap solve (fcfs, spt, lpt, greedy, ls, cpsat, ...); it "
-                        "plans, re-plans and gives the hindsight value")
+                   help="any method of matap solve (fcfs, spt, lpt, greedy, pilot, ls, cpsat, "
+                        "...); it plans, re-plans and gives the hindsight value")
     p.add_argument("--objective", required=True, help="cmax or csum")
     p.add_argument("--variance", default="high",
                    help="low or high: spread of the true times around the estimates "

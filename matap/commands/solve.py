@@ -11,9 +11,9 @@ ORDER = 30
 
 def add_arguments(p) -> None:
     p.add_argument("instance", help="matap-instance/1 file")
-    p.add_argument("--method", required=True, help="fcfs, spt, lpt, greedy, ls, lns, enum, bnb, "
-                   "cpsat, mip, mip-highs, policy, policy-sample, policy-paper, ... (every name: "
-                   "matap.methods.METHODS; README)")
+    p.add_argument("--method", required=True, help="fcfs, spt, lpt, greedy, pilot, ls, lns, "
+                   "enum, bnb, cpsat, mip, mip-highs, policy, policy-sample, policy-paper, ... "
+                   "(every name: matap.methods.METHODS; README)")
     p.add_argument("--objective", required=True, help="cmax or csum")
     p.add_argument("--time-limit", type=float, default=None, help="seconds (exact and anytime methods)")
     p.add_argument("--seed", type=int, default=0, help="seed of the method (0..2**31-1)")

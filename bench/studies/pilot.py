@@ -1,0 +1,232 @@
+"""The ``pilot`` method (a rollout of the ``-nd`` rule over every candidate) on Table 1's
+instances, beside the rules, ``greedy``, ``ls`` and the shipped ``policy`` (a study; writes
+``reports/pilot/results.csv`` and ``reports/pilot/summary.md``).
+
+Why: target 1 of issue 12 asks the greedy ``policy`` to beat the best non-learned
+*constructive* method (every reading of FCFS, SPT, LPT and ``greedy``) by 2 points. The policy
+ranks the non-delay candidates of a step with a network; ``pilot``
+(:mod:`matap.heuristics.pilot`) ranks the same candidates by completing the plan with the rule
+after each one. This study measures what that costs and gains on the very instances of
+``reports/table1`` (the ``table1`` preset's sets, its first ``COUNT`` instances per set,
+``--instance-cache`` as ``matap bench``), the other methods' values read from Table 1's results
+(``--table1``), so every column is paired.
+
+Usage: ``python -m matap.bench.studies.pilot [--workers 2] [--counts 20:128,40:64,60:16,80:8,100:2]
+[--table1 reports/table1/results.csv] [--out reports/pilot] [--summary-only]``.
+Resumable: ``OUT/results.csv`` is a :class:`~matap.bench.store.ResultStore` (each finished
+row committed, a torn one dropped and solved again, the folder locked while a run holds it);
+the method is deterministic, so a rerun writes the same values. The 200-ticket
+set is left out by default: the method's cost grows like n^3 (about 45 s per instance at 100
+tickets, measured here; several minutes at 200).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from collections import defaultdict
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+OUT = ROOT / "reports" / "pilot"
+TABLE1 = ROOT / "reports" / "table1" / "results.csv"
+DEFAULT_COUNTS = {20: 128, 40: 64, 60: 16, 80: 8, 100: 2}
+FIELDS = ["instance", "objective", "value", "base_value", "time_s", "steps", "completions"]
+OBJECTIVES = ("cmax", "csum")
+
+
+def parse_counts(text: str) -> dict[int, int]:
+    """``"20:128,40:64"`` -> {20: 128, 40: 64} (tickets: instances per set); ValueError naming
+    the item otherwise."""
+    out = {}
+    for item in text.split(","):
+        try:
+            t, n = (int(x) for x in item.split(":"))
+        except ValueError:
+            raise ValueError(f"--counts: expected TICKETS:COUNT, got {item!r}") from None
+        if t < 1 or n < 1:
+            raise ValueError(f"--counts: tickets and count must be >= 1, got {item!r}")
+        out[t] = n
+    return out
+
+
+def instances(counts: dict[int, int], cache: Path) -> list[tuple[str, Path]]:
+    """(set label, file) of the ``table1`` preset's first ``counts[tickets]`` instances of every
+    set whose size is in ``counts`` (generated into ``cache`` where missing)."""
+    from matap.bench.presets import table1
+
+    out = []
+    for part in table1().parts:
+        s = part.instances
+        if s.tickets in counts:
+            out += [(part.label, p) for p in s.generate(cache, limit=counts[s.tickets])]
+    return out
+
+
+def _solve(job: tuple[str, str]) -> dict:
+    from matap import methods as registry
+    from matap.instance import Instance
+
+    path, objective = job
+    inst = Instance.load(path)
+    res = registry.solve("pilot", inst, objective)
+    return {"instance": Path(path).stem, "objective": objective, "value": res.value,
+            "base_value": res.meta["base_value"], "time_s": round(res.time_s, 4),
+            "steps": res.meta["steps"], "completions": res.meta["completions"]}
+
+
+def _valid(r: dict[str, str]) -> bool:
+    """A stored row whose numbers parse (finite, non-negative): else it is dropped and solved
+    again."""
+    try:
+        nums = [float(r["value"]), float(r["base_value"]), float(r["time_s"])]
+        int(r["steps"]), int(r["completions"])
+    except (TypeError, ValueError, KeyError):
+        return False
+    return all(np.isfinite(x) and x >= 0 for x in nums)
+
+
+def run(store, jobs: list[tuple[str, str]], workers: int, progress: bool) -> int:
+    """Solve every (file, objective) of ``jobs`` whose row ``store`` (a
+    :class:`~matap.bench.store.ResultStore` keyed by instance and objective) lacks, adding each
+    row as it comes; returns how many were solved."""
+    from tqdm import tqdm
+
+    todo = [j for j in jobs if (Path(j[0]).stem, j[1]) not in store]
+    if not todo:
+        return 0
+    bar = tqdm(total=len(todo), desc="pilot", disable=not progress, file=sys.stderr)
+    with get_context("spawn").Pool(min(workers, len(todo))) as pool:
+        for row in pool.imap_unordered(_solve, todo):
+            store.add({k: str(v) for k, v in row.items()})
+            bar.update()
+    bar.close()
+    return len(todo)
+
+
+def _mean(c: dict, m: str, insts: list[str]) -> str:
+    """``m``'s mean change over ``insts`` ("-" unless it ran on all of them)."""
+    xs = [c[m][i] for i in insts if i in c.get(m, {})]
+    return f"{np.mean(xs):+.2f}%" if len(xs) == len(insts) else "-"
+
+
+def _margin(c: dict, m: str | None, insts: list[str]) -> str:
+    """``m``'s change minus ``pilot``'s, mean over ``insts`` and its paired standard error."""
+    if m is None or any(i not in c.get(m, {}) for i in insts):
+        return "-"
+    d = np.array([c[m][i] - c["pilot"][i] for i in insts])
+    se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else 0.0
+    return f"{d.mean():+.2f} ({se:.2f})"
+
+
+def summary(rows: list[dict], table1_rows: list[dict], label_of: dict[str, str],
+            counts: dict[int, int], command: str) -> str:
+    """The report: per objective and set, mean change against FCFS of the best non-learned
+    constructive method, ``ls``, ``policy`` and ``pilot``, the paired margins and the time."""
+    from matap.bench.header import report_header
+    from matap.bench.studies.table1_summary import CONSTRUCTIVE, best_constructive
+
+    val: dict[tuple, float] = {}
+    for r in table1_rows:
+        if r.get("status") in ("feasible", "optimal") and r.get("value"):
+            val[(r["instance"], r["method"], r["objective"])] = float(r["value"])
+    t_pilot: dict[tuple, float] = {}
+    for r in rows:
+        val[(r["instance"], "pilot", r["objective"])] = float(r["value"])
+        t_pilot[(r["instance"], r["objective"])] = float(r["time_s"])
+    methods = (*CONSTRUCTIVE, "ls", "policy", "pilot")
+    cells: dict = defaultdict(lambda: defaultdict(dict))  # (label, obj) -> method -> inst -> %
+    for (inst, m, obj), v in val.items():
+        if m not in methods or (inst, "pilot", obj) not in val or inst not in label_of:
+            continue
+        f = val.get((inst, "fcfs", obj))
+        if f:
+            cells[(label_of[inst], obj)][m][inst] = 100.0 * (v - f) / f
+    labels = list(dict.fromkeys(label_of.values()))
+    L = report_header("The pilot method on Table 1's instances", command)
+    L += ["Mean change against FCFS (insertion reading), % (lower is better), over the instances "
+          "of each set where `pilot` ran (the first ones of `reports/table1`'s sets; counts: "
+          + ", ".join(f"{n} at {t} tickets" for t, n in sorted(counts.items()))
+          + "). `best constructive`: the non-learned constructive method of target 1 (issue 12: "
+          "every reading of FCFS, SPT and LPT, and `greedy`) with the lowest mean on these "
+          "instances; `ls`: Table 1's local search (100 iterations); `policy`: the shipped "
+          "policy, greedy non-delay decoding. Margins in points, positive where `pilot` is "
+          "better, with the paired standard error. `pilot` s: its mean time per instance "
+          "(one process per instance, workers in parallel).", ""]
+    for obj in OBJECTIVES:
+        L += [f"## {obj}", "",
+              "| set | instances | best constructive | its change | ls | policy | pilot | "
+              "pilot vs best (SE) | pilot vs policy (SE) | pilot s |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for lab in labels:
+            c = cells.get((lab, obj))
+            if not c or "pilot" not in c:
+                continue
+            insts = sorted(c["pilot"])
+            best = best_constructive({m: [c[m][i] for i in insts] for m in CONSTRUCTIVE
+                                      if all(i in c.get(m, {}) for i in insts)})
+
+            secs = np.mean([t_pilot[(i, obj)] for i in insts])
+            b = f"{best[0]} | {best[1]:+.2f}%" if best else "- | -"
+            L.append(f"| {lab} | {len(insts)} | {b} | {_mean(c, 'ls', insts)} | "
+                     f"{_mean(c, 'policy', insts)} | {_mean(c, 'pilot', insts)} | "
+                     f"{_margin(c, best[0] if best else None, insts)} | "
+                     f"{_margin(c, 'policy', insts)} | {secs:.2f} |")
+        L.append("")
+    return "\n".join(L) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--counts", default=",".join(f"{t}:{n}" for t, n in DEFAULT_COUNTS.items()),
+                    help="TICKETS:COUNT,...: instances per Table 1 set size (default "
+                         "%(default)s; sizes not named are left out)")
+    ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    ap.add_argument("--table1", type=Path, default=TABLE1,
+                    help="Table 1's results (default reports/table1/results.csv)")
+    ap.add_argument("--out", type=Path, default=OUT, help="folder (default reports/pilot)")
+    ap.add_argument("--instance-cache", type=Path, default=Path("out/instances"),
+                    help="where the preset's instances are generated (default out/instances)")
+    ap.add_argument("--summary-only", action="store_true",
+                    help="rewrite summary.md from the stored rows, solve nothing")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    a = ap.parse_args(argv)
+    try:
+        counts = parse_counts(a.counts)
+    except ValueError as e:
+        ap.error(str(e))
+    if a.workers < 1:
+        ap.error(f"--workers: must be >= 1, got {a.workers}")
+    if not a.table1.is_file():
+        ap.error(f"--table1: no such file: {a.table1}")
+    from matap.bench.header import study_command
+    from matap.bench.store import ResultStore
+
+    files = instances(counts, a.instance_cache)
+    label_of = {p.stem: lab for lab, p in files}
+    with a.table1.open(newline="") as f:
+        t1 = list(csv.DictReader(f))
+    command = study_command("matap.bench.studies.pilot",
+                            [x for x in (argv if argv is not None else sys.argv[1:])
+                             if x != "--summary-only"])
+    with ResultStore(a.out, FIELDS, ("instance", "objective"), valid=_valid) as store:
+        if not a.summary_only:
+            t0 = time.perf_counter()
+            n = run(store, [(str(p), o) for _, p in files for o in OBJECTIVES], a.workers,
+                    not a.no_progress)
+            print(f"pilot: {n} runs in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+        text = summary(list(store.rows.values()), t1, label_of, counts, command)
+    (a.out / "summary.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    from matap.bench.studies import run as run_study
+
+    sys.exit(run_study(main, "pilot"))

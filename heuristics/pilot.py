@@ -1,0 +1,136 @@
+"""``pilot``: a rollout (pilot) method over the non-delay dispatching rules.
+
+The construction is the non-delay one of the ``-nd`` rules
+(:func:`matap.heuristics.rules.decode_nondelay`): at every step a task is taken among the valid
+tasks whose earliest start is the smallest (:func:`~matap.heuristics.rules.nondelay_candidates`),
+with its ``join`` agents. Where a ``-nd`` rule takes the candidate its priority list ranks first,
+the pilot method tries every candidate: for each one it completes the plan with the rule (the
+*base* rule, ``rule``: by default SPT for C_sum and LPT for C_max, the paper's pairing) and takes
+the candidate whose completion has the smallest objective (ties: the rule's rank). This is the
+rollout algorithm of Bertsekas, Tsitsiklis and Wu (1997) and the pilot method of Duin and Voss
+(1999) with a dispatching rule as the pilot.
+
+Promises:
+
+* **never worse than the base rule** (``<rule>-nd`` with ``join`` agents): the method is
+  *fortified*, it returns the best complete plan it met, and the first step's completions
+  include the rule's own plan; since the rule's completion is sequentially consistent (after
+  the rule's own choice it continues as the rule would), the plan of the final step is already
+  the best one met, and the fortification is a guarantee rather than a repair;
+* **anytime**: with a ``time_limit`` the search stops once the budget is spent and the rest of
+  the plan is the best completion met so far (so the first promise holds at any budget; with
+  ``None``, the default, it runs to its end);
+* deterministic (``seed`` is unused) and feasible: it steps the dead-end-safe
+  :class:`matap.mdp.State`, so it returns a plan whenever the instance has one (status
+  ``infeasible`` with no plan otherwise).
+
+Cost: at step k one completion of the remaining n - k steps per candidate, so about
+n^2 |N| / 2 MDP steps for n tasks and |N| candidates per step: about 2.7 s for 40 tickets
+(about 100 tasks) on this project's CPU, growing like n^3 with the size (measured,
+``reports/pilot.md``, ``python -m matap.bench.studies.pilot``). The learned ``policy`` ranks the
+same candidate sets with a network instead of completions.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from matap.instance import Instance
+from matap.mdp import InfeasibleInstance, State, check_objective, objective_from_rewards
+from matap.result import Result
+
+from .rules import _TIE, RULES, decode_nondelay, join_agents, nondelay_candidates, priority_order
+
+#: the base rule of each objective when ``rule`` is not given (the paper's pairing, Table 1)
+DEFAULT_RULE = {"csum": "spt", "cmax": "lpt"}
+
+
+def _complete(state: State, order: np.ndarray, task: int, objective: str,
+              bound: float = np.inf) -> State:
+    """A copy of ``state`` that takes ``task`` (``join`` agents) and is completed by the
+    non-delay reading of the priority list ``order``; the completion stops early (the copy is
+    then not ``done``) once its partial objective reaches ``bound`` - 1e-9: both objectives only
+    grow along a construction, so such a completion cannot end below the bound."""
+    inst = state.inst
+    nxt = state.copy()
+    nxt.step(task, join_agents(nxt, task), check=False)
+    if objective == "cmax":
+        def stop(st: State) -> bool:
+            return st.max_ready >= bound - _TIE
+    else:
+        def stop(st: State) -> bool:
+            return objective_from_rewards(inst, st.rewards["csum"], "csum") >= bound - _TIE
+    if not stop(nxt):
+        decode_nondelay(nxt, order, stop=stop if np.isfinite(bound) else None)
+    return nxt
+
+
+def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
+          rule: str | None = None) -> Result:
+    """The pilot method of the module docstring with base rule ``rule`` (``fcfs``, ``spt``,
+    ``lpt``; ``None``: SPT for C_sum, LPT for C_max). ``time_limit`` bounds the search (the
+    rest of the plan is then the best completion met); ``seed`` is unused.
+
+    ``meta``: ``rule``, ``steps`` (construction steps decided by the completions),
+    ``completions`` (completions run), ``base_value`` (the rule's own plan's objective, the
+    first step's completion of the rule's choice) and ``stopped`` (True where the time limit
+    ended the search early).
+
+    Raises
+    ------
+    ValueError
+        Unknown objective or rule (naming the value).
+    """
+    check_objective(objective)
+    rule = DEFAULT_RULE[objective] if rule is None else rule
+    if rule not in RULES:
+        raise ValueError(f"rule: must be one of {', '.join(RULES)}, got {rule!r}")
+    t0 = time.perf_counter()
+    try:
+        state = State(inst, safe=True)
+    except InfeasibleInstance as e:
+        return Result("pilot", objective, None, None, None, "infeasible",
+                      time.perf_counter() - t0, {"reason": str(e)})
+    order = np.asarray(priority_order(inst, rule)[0], dtype=np.int64)
+    rank = np.empty(inst.n_tasks, dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    chosen: State | None = None  # the completion of the prefix taken so far (the plan kept)
+    chosen_value = np.inf
+    base_value = None
+    steps = completions = 0
+    stopped = False
+    while not state.done:
+        cand = sorted(nondelay_candidates(state).tolist(), key=lambda u: rank[u])
+        if not cand:  # cannot happen in safe mode
+            raise RuntimeError(f"pilot: no valid task with {state.n_remaining} left")
+        if len(cand) == 1:
+            t = cand[0]
+        else:
+            if time_limit is not None and chosen is not None \
+                    and time.perf_counter() - t0 >= time_limit:
+                stopped = True
+                break
+            steps += 1
+            t = cand[0]
+            if chosen is None:  # the first branching step: the rule's own plan
+                chosen = _complete(state, order, t, objective)
+                chosen_value = base_value = chosen.objective_value(objective)
+                completions += 1
+            # else: the rule's choice here is what the kept completion took next (the rule is
+            # sequentially consistent), so its completion is ``chosen`` itself
+            for c in cand[1:]:
+                done = _complete(state, order, c, objective, bound=chosen_value)
+                completions += 1
+                if done.done:
+                    v = done.objective_value(objective)
+                    if v < chosen_value - _TIE:
+                        t, chosen, chosen_value = c, done, v
+        state.step(t, join_agents(state, t), check=False)
+    final = chosen if stopped else state
+    value = final.objective_value(objective)
+    meta = {"rule": rule, "steps": steps, "completions": completions,
+            "base_value": value if base_value is None else base_value, "stopped": stopped}
+    return Result("pilot", objective, final.plan(), value, None, "feasible",
+                  time.perf_counter() - t0, meta)
