@@ -25,9 +25,9 @@ Promises:
   ``infeasible`` with no plan otherwise).
 
 Cost: at step k one completion of the remaining n - k steps per candidate, so about
-n^2 |N| / 2 MDP steps for n tasks and |N| candidates per step: about 2.7 s for 40 tickets
-(about 100 tasks) on this project's CPU, growing like n^3 with the size (measured,
-``reports/pilot.md``, ``python -m matap.bench.studies.pilot``). The learned ``policy`` ranks the
+n^2 |N| / 2 MDP steps for n tasks and |N| candidates per step: about 3.5 s for 40 tickets
+(about 100 tasks) on this project's CPU, 47 s for 100, growing like n^3 with the size
+(measured, ``reports/pilot/summary.md``, ``python -m matap.bench.studies.pilot``). The learned ``policy`` ranks the
 same candidate sets with a network instead of completions.
 """
 
