@@ -27,8 +27,9 @@ Promises:
 Cost: at step k one completion of the remaining n - k steps per candidate, so about
 n^2 |N| / 2 MDP steps for n tasks and |N| candidates per step: about 3.5 s for 40 tickets
 (about 100 tasks) on this project's CPU, 47 s for 100, growing like n^3 with the size
-(measured, ``reports/pilot/summary.md``, ``python -m matap.bench.studies.pilot``). The learned ``policy`` ranks the
-same candidate sets with a network instead of completions.
+(measured, ``reports/pilot/summary.md``, ``python -m matap.bench.studies.pilot``); with
+``width`` 2 about 0.2 s and 3 s at 200 tickets. The learned ``policy`` ranks the same
+candidate sets with a network instead of completions.
 """
 
 from __future__ import annotations
@@ -68,10 +69,12 @@ def _complete(state: State, order: np.ndarray, task: int, objective: str,
 
 
 def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
-          rule: str | None = None) -> Result:
+          rule: str | None = None, width: int | None = None) -> Result:
     """The pilot method of the module docstring with base rule ``rule`` (``fcfs``, ``spt``,
-    ``lpt``; ``None``: SPT for C_sum, LPT for C_max). ``time_limit`` bounds the search (the
-    rest of the plan is then the best completion met); ``seed`` is unused.
+    ``lpt``; ``None``: SPT for C_sum, LPT for C_max). ``width``: only the ``width`` candidates
+    the rule ranks first are completed at each step (``None``: all; 1 is the rule itself), for
+    a cost about ``width / |N|`` of the full method. ``time_limit`` bounds the search (the rest
+    of the plan is then the best completion met); ``seed`` is unused.
 
     ``meta``: ``rule``, ``steps`` (construction steps decided by the completions),
     ``completions`` (completions run), ``base_value`` (the rule's own plan's objective, the
@@ -87,6 +90,10 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     rule = DEFAULT_RULE[objective] if rule is None else rule
     if rule not in RULES:
         raise ValueError(f"rule: must be one of {', '.join(RULES)}, got {rule!r}")
+    if width is not None and (isinstance(width, bool) or not isinstance(width, int)
+                              or width < 1):
+        raise ValueError(f"width: must be an integer >= 1 (or None: every candidate), "
+                         f"got {width!r}")
     t0 = time.perf_counter()
     try:
         state = State(inst, safe=True)
@@ -102,7 +109,7 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     steps = completions = 0
     stopped = False
     while not state.done:
-        cand = sorted(nondelay_candidates(state).tolist(), key=lambda u: rank[u])
+        cand = sorted(nondelay_candidates(state).tolist(), key=lambda u: rank[u])[:width]
         if not cand:  # cannot happen in safe mode
             raise RuntimeError(f"pilot: no valid task with {state.n_remaining} left")
         if len(cand) == 1:

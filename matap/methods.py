@@ -12,7 +12,7 @@ A method is a function of the :class:`SolveFunction` shape::
   any option the function does not name (a ``**kwargs`` catch-all declares nothing), with one
   line naming the option (:func:`check_options`; exit 2 from the CLI).
 * **time_limit** is the wall-clock budget of the whole call in seconds, model building and
-  start heuristics included. A method that searches (exact models, ``enum``, ``ls``) stops
+  start heuristics included. A method that searches (exact models, ``enum``, ``ls``, ``pilot``) stops
   when it is spent and returns the best plan found so far (status ``feasible``, or
   ``unknown`` without a plan); a budget already spent before the search starts leaves the
   solver a token :data:`MIN_SOLVER_TIME`, not a minimum search time. Single-pass

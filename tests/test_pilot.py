@@ -93,7 +93,26 @@ def test_pilot_stops_at_its_time_limit_no_worse_than_its_rule():
     assert not full.meta["stopped"] and full.meta["steps"] > 1
 
 
-def test_pilot_rule_must_be_known():
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 100_000), tickets=st.integers(2, 12), ag=st.sampled_from(AGENTS),
+       objective=st.sampled_from(["cmax", "csum"]), width=st.integers(1, 4))
+def test_a_narrower_pilot_is_its_rule_at_width_1_and_never_worse_than_it(seed, tickets, ag,
+                                                                         objective, width):
+    inst = generate(tickets, agents=dict(ag), seed=seed)
+    base = registry.solve(f"{DEFAULT_RULE[objective]}-nd", inst, objective)
+    res = registry.solve("pilot", inst, objective, width=width)
+    assert evaluate(inst, res.plan).objective(objective) == pytest.approx(res.value)
+    assert res.value <= base.value + 1e-9
+    if width == 1:
+        assert _seqs(res.plan) == _seqs(base.plan) and res.meta["completions"] == 0
+    wide = registry.solve("pilot", inst, objective, width=100)
+    assert _seqs(wide.plan) == _seqs(registry.solve("pilot", inst, objective).plan)
+
+
+def test_pilot_rule_and_width_must_be_known():
     inst = generate(2, agents=dict(AGENTS[0]), seed=0)
     with pytest.raises(ValueError, match="rule"):
         registry.solve("pilot", inst, "cmax", rule="edd")
+    for w in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="width"):
+            registry.solve("pilot", inst, "cmax", width=w)

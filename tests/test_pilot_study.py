@@ -24,16 +24,18 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 def test_pilot_study_summary_torn_row_and_lock(tmp_path: Path, capsys):
     out, cache = tmp_path / "p", tmp_path / "cache"
-    args = ["--counts", "20:2", "--out", str(out), "--instance-cache", str(cache),
-            "--workers", "1", "--no-progress"]
+    args = ["--counts", "20:2", "--widths", "all,2", "--out", str(out), "--instance-cache",
+            str(cache), "--workers", "1", "--no-progress"]
     assert pilot.main(args) == 0
     rows = _rows(out / "results.csv")
-    assert len(rows) == 4 and {r["end"] for r in rows} == {"ok"}
+    assert len(rows) == 8 and {r["end"] for r in rows} == {"ok"}
+    assert sorted(r["width"] for r in rows) == ["2"] * 4 + ["all"] * 4
     t1 = {(r["instance"], r["method"], r["objective"]): float(r["value"])
           for r in _rows(TABLE1) if r["value"]}
     text = (out / "summary.md").read_text()
     for obj in ("cmax", "csum"):
-        mine = {r["instance"]: float(r["value"]) for r in rows if r["objective"] == obj}
+        mine = {r["instance"]: float(r["value"]) for r in rows
+                if r["objective"] == obj and r["width"] == "all"}
         f = {i: t1[(i, "fcfs", obj)] for i in mine}
         ch = {m: np.array([100 * (t1[(i, m, obj)] / f[i] - 1) for i in sorted(mine)])
               for m in CONSTRUCTIVE}
@@ -44,6 +46,12 @@ def test_pilot_study_summary_torn_row_and_lock(tmp_path: Path, capsys):
         assert f"| {best} | {ch[best].mean():+.2f}% |" in line
         assert f"| {p.mean():+.2f}% | {(ch[best] - p).mean():+.2f} (" in line
         assert (ch[best] - p).mean() >= -1e-9  # never worse than its rule, here the best
+        w2 = {r["instance"]: float(r["value"]) for r in rows
+              if r["objective"] == obj and r["width"] == "2"}
+        q = np.array([100 * (w2[i] / f[i] - 1) for i in sorted(mine)])
+        wline = next(ln for ln in text.split(f"### {obj}")[1].splitlines()
+                     if ln.startswith("| 20 tickets") and "| pilot-w2 |" in ln)
+        assert f"| {q.mean():+.2f}% | {(ch[best] - q).mean():+.2f} (" in wline
     # a kill in the middle of the last write: that row is solved again, the others kept
     lines = (out / "results.csv").read_text().splitlines(keepends=True)
     first = lines[1]

@@ -12,7 +12,9 @@ after each one. This study measures what that costs and gains on the very instan
 (``--table1``), so every column is paired.
 
 Usage: ``python -m matap.bench.studies.pilot [--workers 2] [--counts 20:128,40:64,60:16,80:8,100:2]
-[--table1 reports/table1/results.csv] [--out reports/pilot] [--summary-only]``.
+[--widths all,2,4] [--table1 reports/table1/results.csv] [--out reports/pilot]
+[--summary-only]``. ``--widths``: the option ``width`` of each run (``all``: every candidate,
+the main tables; K: only the rule's first K candidates are completed, a second table).
 Resumable: ``OUT/results.csv`` is a :class:`~matap.bench.store.ResultStore` (each finished
 row committed, a torn one dropped and solved again, the folder locked while a run holds it);
 the method is deterministic, so a rerun writes the same values. The 200-ticket
@@ -36,7 +38,7 @@ ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "reports" / "pilot"
 TABLE1 = ROOT / "reports" / "table1" / "results.csv"
 DEFAULT_COUNTS = {20: 128, 40: 64, 60: 16, 80: 8, 100: 2}
-FIELDS = ["instance", "objective", "value", "base_value", "time_s", "steps", "completions"]
+FIELDS = ["instance", "objective", "width", "value", "base_value", "time_s", "steps", "completions"]
 OBJECTIVES = ("cmax", "csum")
 
 
@@ -68,14 +70,15 @@ def instances(counts: dict[int, int], cache: Path) -> list[tuple[str, Path]]:
     return out
 
 
-def _solve(job: tuple[str, str]) -> dict:
+def _solve(job: tuple[str, str, str]) -> dict:
     from matap import methods as registry
     from matap.instance import Instance
 
-    path, objective = job
+    path, objective, width = job
     inst = Instance.load(path)
-    res = registry.solve("pilot", inst, objective)
-    return {"instance": Path(path).stem, "objective": objective, "value": res.value,
+    res = registry.solve("pilot", inst, objective, width=None if width == "all" else int(width))
+    return {"instance": Path(path).stem, "objective": objective, "width": width,
+            "value": res.value,
             "base_value": res.meta["base_value"], "time_s": round(res.time_s, 4),
             "steps": res.meta["steps"], "completions": res.meta["completions"]}
 
@@ -88,16 +91,17 @@ def _valid(r: dict[str, str]) -> bool:
         int(r["steps"]), int(r["completions"])
     except (TypeError, ValueError, KeyError):
         return False
-    return all(np.isfinite(x) and x >= 0 for x in nums)
+    return all(np.isfinite(x) and x >= 0 for x in nums) and (
+        r.get("width") == "all" or str(r.get("width", "")).isdigit())
 
 
-def run(store, jobs: list[tuple[str, str]], workers: int, progress: bool) -> int:
-    """Solve every (file, objective) of ``jobs`` whose row ``store`` (a
-    :class:`~matap.bench.store.ResultStore` keyed by instance and objective) lacks, adding each
-    row as it comes; returns how many were solved."""
+def run(store, jobs: list[tuple[str, str, str]], workers: int, progress: bool) -> int:
+    """Solve every (file, objective, width) of ``jobs`` whose row ``store`` (a
+    :class:`~matap.bench.store.ResultStore` keyed by instance, objective and width) lacks,
+    adding each row as it comes; returns how many were solved."""
     from tqdm import tqdm
 
-    todo = [j for j in jobs if (Path(j[0]).stem, j[1]) not in store]
+    todo = [j for j in jobs if (Path(j[0]).stem, j[1], j[2]) not in store]
     if not todo:
         return 0
     bar = tqdm(total=len(todo), desc="pilot", disable=not progress, file=sys.stderr)
@@ -115,19 +119,25 @@ def _mean(c: dict, m: str, insts: list[str]) -> str:
     return f"{np.mean(xs):+.2f}%" if len(xs) == len(insts) else "-"
 
 
-def _margin(c: dict, m: str | None, insts: list[str]) -> str:
-    """``m``'s change minus ``pilot``'s, mean over ``insts`` and its paired standard error."""
-    if m is None or any(i not in c.get(m, {}) for i in insts):
+def _margin(c: dict, m: str | None, insts: list[str], ref: str = "pilot") -> str:
+    """``m``'s change minus ``ref``'s, mean over ``insts`` and its paired standard error."""
+    if m is None or any(i not in c.get(m, {}) or i not in c.get(ref, {}) for i in insts):
         return "-"
-    d = np.array([c[m][i] - c["pilot"][i] for i in insts])
+    d = np.array([c[m][i] - c[ref][i] for i in insts])
     se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else 0.0
     return f"{d.mean():+.2f} ({se:.2f})"
 
 
+def _name(width: str) -> str:
+    """The column of a width: ``pilot`` (every candidate) or ``pilot-wK``."""
+    return "pilot" if width == "all" else f"pilot-w{width}"
+
+
 def summary(rows: list[dict], table1_rows: list[dict], label_of: dict[str, str],
-            counts: dict[int, int], command: str) -> str:
+            counts: dict[int, int], widths: list[str], command: str) -> str:
     """The report: per objective and set, mean change against FCFS of the best non-learned
-    constructive method, ``ls``, ``policy`` and ``pilot``, the paired margins and the time."""
+    constructive method, ``ls``, ``policy`` and ``pilot``, the paired margins and the time;
+    then the same for each width."""
     from matap.bench.header import report_header
     from matap.bench.studies.table1_summary import CONSTRUCTIVE, best_constructive
 
@@ -135,14 +145,16 @@ def summary(rows: list[dict], table1_rows: list[dict], label_of: dict[str, str],
     for r in table1_rows:
         if r.get("status") in ("feasible", "optimal") and r.get("value"):
             val[(r["instance"], r["method"], r["objective"])] = float(r["value"])
-    t_pilot: dict[tuple, float] = {}
+    secs: dict[tuple, float] = {}
     for r in rows:
-        val[(r["instance"], "pilot", r["objective"])] = float(r["value"])
-        t_pilot[(r["instance"], r["objective"])] = float(r["time_s"])
-    methods = (*CONSTRUCTIVE, "ls", "policy", "pilot")
+        if r["width"] in widths:
+            val[(r["instance"], _name(r["width"]), r["objective"])] = float(r["value"])
+            secs[(r["instance"], _name(r["width"]), r["objective"])] = float(r["time_s"])
+    names = [_name(w) for w in widths]
+    methods = (*CONSTRUCTIVE, "ls", "policy", *names)
     cells: dict = defaultdict(lambda: defaultdict(dict))  # (label, obj) -> method -> inst -> %
     for (inst, m, obj), v in val.items():
-        if m not in methods or (inst, "pilot", obj) not in val or inst not in label_of:
+        if m not in methods or inst not in label_of:
             continue
         f = val.get((inst, "fcfs", obj))
         if f:
@@ -156,28 +168,57 @@ def summary(rows: list[dict], table1_rows: list[dict], label_of: dict[str, str],
           "every reading of FCFS, SPT and LPT, and `greedy`) with the lowest mean on these "
           "instances; `ls`: Table 1's local search (100 iterations); `policy`: the shipped "
           "policy, greedy non-delay decoding. Margins in points, positive where `pilot` is "
-          "better, with the paired standard error. `pilot` s: its mean time per instance "
-          "(one process per instance, workers in parallel).", ""]
+          "better, with the paired standard error. s: mean time per instance (one process per "
+          "instance, the workers in parallel).", ""]
+
+    def block(lab: str, obj: str):
+        c = cells.get((lab, obj))
+        ref = names[0]
+        if not c or ref not in c:
+            return None
+        insts = sorted(c[ref])
+        best = best_constructive({m: [c[m][i] for i in insts] for m in CONSTRUCTIVE
+                                  if all(i in c.get(m, {}) for i in insts)})
+        return c, insts, best
+
     for obj in OBJECTIVES:
         L += [f"## {obj}", "",
-              "| set | instances | best constructive | its change | ls | policy | pilot | "
-              "pilot vs best (SE) | pilot vs policy (SE) | pilot s |",
+              f"| set | instances | best constructive | its change | ls | policy | {names[0]} | "
+              f"{names[0]} vs best (SE) | {names[0]} vs policy (SE) | {names[0]} s |",
               "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for lab in labels:
-            c = cells.get((lab, obj))
-            if not c or "pilot" not in c:
+            got = block(lab, obj)
+            if got is None:
                 continue
-            insts = sorted(c["pilot"])
-            best = best_constructive({m: [c[m][i] for i in insts] for m in CONSTRUCTIVE
-                                      if all(i in c.get(m, {}) for i in insts)})
-
-            secs = np.mean([t_pilot[(i, obj)] for i in insts])
+            c, insts, best = got
+            t = np.mean([secs[(i, names[0], obj)] for i in insts])
             b = f"{best[0]} | {best[1]:+.2f}%" if best else "- | -"
             L.append(f"| {lab} | {len(insts)} | {b} | {_mean(c, 'ls', insts)} | "
-                     f"{_mean(c, 'policy', insts)} | {_mean(c, 'pilot', insts)} | "
-                     f"{_margin(c, best[0] if best else None, insts)} | "
-                     f"{_margin(c, 'policy', insts)} | {secs:.2f} |")
+                     f"{_mean(c, 'policy', insts)} | {_mean(c, names[0], insts)} | "
+                     f"{_margin(c, best[0] if best else None, insts, names[0])} | "
+                     f"{_margin(c, 'policy', insts, names[0])} | {t:.2f} |")
         L.append("")
+    if len(names) > 1:
+        L += ["## The option `width` (only the rule's first K candidates completed)", "",
+              "Same instances; `pilot-wK` is `pilot` with option `width` K (`pilot` completes "
+              "every candidate).", ""]
+        for obj in OBJECTIVES:
+            L += [f"### {obj}", "",
+                  "| set | method | instances | change | vs best constructive (SE) | "
+                  "vs policy (SE) | s |", "| --- | --- | --- | --- | --- | --- | --- |"]
+            for lab in labels:
+                got = block(lab, obj)
+                if got is None:
+                    continue
+                c, insts, best = got
+                for m in names:
+                    if any(i not in c.get(m, {}) for i in insts):
+                        continue
+                    t = np.mean([secs[(i, m, obj)] for i in insts])
+                    L.append(f"| {lab} | {m} | {len(insts)} | {_mean(c, m, insts)} | "
+                             f"{_margin(c, best[0] if best else None, insts, m)} | "
+                             f"{_margin(c, 'policy', insts, m)} | {t:.2f} |")
+            L.append("")
     return "\n".join(L) + "\n"
 
 
@@ -186,6 +227,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--counts", default=",".join(f"{t}:{n}" for t, n in DEFAULT_COUNTS.items()),
                     help="TICKETS:COUNT,...: instances per Table 1 set size (default "
                          "%(default)s; sizes not named are left out)")
+    ap.add_argument("--widths", default="all,2,4",
+                    help="the option width of each run, 'all' for every candidate (default "
+                         "%(default)s; the first is the main table's)")
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     ap.add_argument("--table1", type=Path, default=TABLE1,
                     help="Table 1's results (default reports/table1/results.csv)")
@@ -200,6 +244,10 @@ def main(argv: list[str] | None = None) -> int:
         counts = parse_counts(a.counts)
     except ValueError as e:
         ap.error(str(e))
+    widths = [w.strip() for w in a.widths.split(",")]
+    if not widths or any(w != "all" and not (w.isdigit() and int(w) >= 1) for w in widths) \
+            or len(set(widths)) != len(widths):
+        ap.error(f"--widths: expected distinct 'all' or integers >= 1, got {a.widths!r}")
     if a.workers < 1:
         ap.error(f"--workers: must be >= 1, got {a.workers}")
     if not a.table1.is_file():
@@ -214,13 +262,13 @@ def main(argv: list[str] | None = None) -> int:
     command = study_command("matap.bench.studies.pilot",
                             [x for x in (argv if argv is not None else sys.argv[1:])
                              if x != "--summary-only"])
-    with ResultStore(a.out, FIELDS, ("instance", "objective"), valid=_valid) as store:
+    with ResultStore(a.out, FIELDS, ("instance", "objective", "width"), valid=_valid) as store:
         if not a.summary_only:
             t0 = time.perf_counter()
-            n = run(store, [(str(p), o) for _, p in files for o in OBJECTIVES], a.workers,
-                    not a.no_progress)
+            n = run(store, [(str(p), o, w) for w in widths for _, p in files
+                            for o in OBJECTIVES], a.workers, not a.no_progress)
             print(f"pilot: {n} runs in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-        text = summary(list(store.rows.values()), t1, label_of, counts, command)
+        text = summary(list(store.rows.values()), t1, label_of, counts, widths, command)
     (a.out / "summary.md").write_text(text)
     print(text)
     return 0
