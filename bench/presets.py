@@ -127,8 +127,13 @@ def _policies() -> list[str]:
     return list(POLICIES) if _policy_available() else []
 
 
+#: the learned method with a search on top that the default and gaps presets also run: the
+#: policy's plan improved by a rollout along its own order (learned/pilot.py)
+POLICY_SEARCH = ["policy-pilot"]
+
+
 def _constructive() -> tuple[str, ...]:
-    return tuple(FAST_METHODS + _policies())
+    return tuple(FAST_METHODS + _policies() + (POLICY_SEARCH if _policies() else []))
 
 
 def default() -> Preset:

@@ -83,7 +83,8 @@ def summarize(rows: Sequence[dict[str, str]], objective: str) -> dict[str, dict]
 
 
 def _method_order(m: str) -> tuple[int, str]:
-    order = ["fcfs", "spt", "lpt", "greedy", "pilot", "ls", "policy", "policy-sample", "policy-nd",
+    order = ["fcfs", "spt", "lpt", "greedy", "pilot", "ls", "policy", "policy-sample",
+             "policy-pilot", "policy-nd",
              "policy-nd-sample", "policy-paper", "policy-paper-sample", "cpsat", "mip",
              "mip-highs", "enum"]
     return (order.index(m) if m in order else len(order), m)

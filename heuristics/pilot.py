@@ -68,6 +68,71 @@ def _complete(state: State, order: np.ndarray, task: int, objective: str,
     return nxt
 
 
+def check_width(width: int | None) -> None:
+    """ValueError (naming ``width``) unless ``width`` is None or an integer >= 1."""
+    if width is not None and (isinstance(width, bool) or not isinstance(width, int)
+                              or width < 1):
+        raise ValueError(f"width: must be an integer >= 1, or null (None) for every "
+                         f"candidate, got {width!r}")
+
+
+def rollout(state: State, order, objective: str, *, width: int | None = None,
+            deadline: float | None = None) -> tuple[State, dict]:
+    """The pilot method (module docstring) from ``state`` (a dead-end-safe state) with the
+    priority list ``order`` (every task of the instance, best first) as its base rule:
+    returns the completed state and ``{"steps", "completions", "base_value", "stopped"}``
+    (``base_value``: the list's own completion of ``state``, None where no step had two
+    candidates). ``width``: complete only the list's first ``width`` candidates of a step.
+    ``deadline``: a :func:`time.perf_counter` time after which the search stops and the best
+    completion met is returned (``stopped``). ``state`` itself is advanced.
+
+    The result is never worse than the list's own completion of ``state``: the list is
+    sequentially consistent (after its own choice it goes on as it would have), so the
+    completion kept at a step is the completion of the list's choice at the next one."""
+    order = np.asarray(order, dtype=np.int64)
+    rank = np.empty(state.inst.n_tasks, dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    chosen: State | None = None  # the completion of the prefix taken so far (the plan kept)
+    chosen_value = np.inf
+    base_value = None
+    steps = completions = 0
+    stopped = False
+    while not state.done:
+        cand = sorted(nondelay_candidates(state).tolist(), key=lambda u: rank[u])[:width]
+        if not cand:  # cannot happen in safe mode
+            raise RuntimeError(f"pilot: no valid task with {state.n_remaining} left")
+        if len(cand) == 1:
+            t = cand[0]
+        else:
+            if deadline is not None and chosen is not None and time.perf_counter() >= deadline:
+                stopped = True
+                break
+            steps += 1
+            t = cand[0]
+            if chosen is None:  # the first branching step: the list's own plan
+                chosen = _complete(state, order, t, objective)
+                chosen_value = base_value = chosen.objective_value(objective)
+                completions += 1
+            # else: the list's choice here is what the kept completion took next (the list is
+            # sequentially consistent), so its completion is ``chosen`` itself
+            for c in cand[1:]:
+                if deadline is not None and time.perf_counter() >= deadline:
+                    stopped = True  # checked before every completion: one step can take seconds
+                    break
+                done = _complete(state, order, c, objective, bound=chosen_value)
+                completions += 1
+                if done.done:
+                    v = done.objective_value(objective)
+                    if v < chosen_value - _TIE:
+                        t, chosen, chosen_value = c, done, v
+            if stopped:
+                break
+        state.step(t, join_agents(state, t), check=False)
+    final = chosen if stopped else state
+    return final, {"steps": steps, "completions": completions, "base_value": base_value,
+                   "stopped": stopped}
+
+
 def solve(inst: Instance, objective: str, *, time_limit: float | None = None, seed: int = 0,
           rule: str | None = None, width: int | None = None) -> Result:
     """The pilot method of the module docstring with base rule ``rule`` (``fcfs``, ``spt``,
@@ -84,60 +149,24 @@ def solve(inst: Instance, objective: str, *, time_limit: float | None = None, se
     Raises
     ------
     ValueError
-        Unknown objective or rule (naming the value).
+        Unknown objective or rule, or a bad ``width`` (naming the value).
     """
     check_objective(objective)
     rule = DEFAULT_RULE[objective] if rule is None else rule
     if rule not in RULES:
         raise ValueError(f"rule: must be one of {', '.join(RULES)}, got {rule!r}")
-    if width is not None and (isinstance(width, bool) or not isinstance(width, int)
-                              or width < 1):
-        raise ValueError(f"width: must be an integer >= 1 (or None: every candidate), "
-                         f"got {width!r}")
+    check_width(width)
     t0 = time.perf_counter()
     try:
         state = State(inst, safe=True)
     except InfeasibleInstance as e:
         return Result("pilot", objective, None, None, None, "infeasible",
                       time.perf_counter() - t0, {"reason": str(e)})
-    order = np.asarray(priority_order(inst, rule)[0], dtype=np.int64)
-    rank = np.empty(inst.n_tasks, dtype=np.int64)
-    rank[order] = np.arange(len(order))
-    chosen: State | None = None  # the completion of the prefix taken so far (the plan kept)
-    chosen_value = np.inf
-    base_value = None
-    steps = completions = 0
-    stopped = False
-    while not state.done:
-        cand = sorted(nondelay_candidates(state).tolist(), key=lambda u: rank[u])[:width]
-        if not cand:  # cannot happen in safe mode
-            raise RuntimeError(f"pilot: no valid task with {state.n_remaining} left")
-        if len(cand) == 1:
-            t = cand[0]
-        else:
-            if time_limit is not None and chosen is not None \
-                    and time.perf_counter() - t0 >= time_limit:
-                stopped = True
-                break
-            steps += 1
-            t = cand[0]
-            if chosen is None:  # the first branching step: the rule's own plan
-                chosen = _complete(state, order, t, objective)
-                chosen_value = base_value = chosen.objective_value(objective)
-                completions += 1
-            # else: the rule's choice here is what the kept completion took next (the rule is
-            # sequentially consistent), so its completion is ``chosen`` itself
-            for c in cand[1:]:
-                done = _complete(state, order, c, objective, bound=chosen_value)
-                completions += 1
-                if done.done:
-                    v = done.objective_value(objective)
-                    if v < chosen_value - _TIE:
-                        t, chosen, chosen_value = c, done, v
-        state.step(t, join_agents(state, t), check=False)
-    final = chosen if stopped else state
+    final, stats = rollout(state, priority_order(inst, rule)[0], objective, width=width,
+                           deadline=None if time_limit is None else t0 + time_limit)
     value = final.objective_value(objective)
-    meta = {"rule": rule, "steps": steps, "completions": completions,
-            "base_value": value if base_value is None else base_value, "stopped": stopped}
+    meta = {"rule": rule, "steps": stats["steps"], "completions": stats["completions"],
+            "base_value": value if stats["base_value"] is None else stats["base_value"],
+            "stopped": stats["stopped"]}
     return Result("pilot", objective, final.plan(), value, None, "feasible",
                   time.perf_counter() - t0, meta)

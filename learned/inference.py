@@ -83,7 +83,8 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
                seed: int = 0, device: str | None = None, max_rows: int = MAX_ROWS,
                reencode: int | None = None, temperature: float = DEFAULT_TEMPERATURE,
                threads: int | None = None, nondelay: bool = False,
-               reencode_tasks: int | None = None) -> list[Result]:
+               reencode_tasks: int | None = None,
+               orders: dict[int, list[int]] | None = None) -> list[Result]:
     """Solve every instance with the policy, batched; one :class:`Result` per instance.
 
     ``samples`` None: greedy decoding; K >= 1: K sampled constructions per instance plus the
@@ -103,7 +104,9 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
     construction, greedy and sampled, chooses its task among the valid tasks that can start
     earliest (:func:`matap.learned.rollout.construct`). ``reencode_tasks``: the interval's
     growth with the tasks left (:func:`~matap.learned.rollout.construct`; None: its default,
-    on for the ``-nd`` checkpoints, 0: off).
+    on for the ``-nd`` checkpoints, 0: off). ``orders``: a dict that receives, for the index
+    of every instance solved, the greedy construction's tasks in the order it took them
+    (``policy-pilot`` completes along it, :mod:`matap.learned.pilot`).
     """
     if not temperature > 0:
         raise MatapInputError(f"temperature: must be > 0, got {temperature}")
@@ -112,7 +115,7 @@ def solve_many(instances: Sequence[Instance], objective: str, *,
     torch.set_num_threads(max(1, n_threads))
     try:
         return _solve_many(instances, objective, checkpoint, samples, seed, device, max_rows,
-                           reencode, temperature, nondelay, reencode_tasks)
+                           reencode, temperature, nondelay, reencode_tasks, orders)
     finally:
         torch.set_num_threads(before)
 
@@ -121,7 +124,8 @@ def _solve_many(instances: Sequence[Instance], objective: str,
                 checkpoint: str | Path | None, samples: int | None, seed: int,
                 device: str | None, max_rows: int, reencode: int | None,
                 temperature: float, nondelay: bool = False,
-                reencode_tasks: int | None = None) -> list[Result]:
+                reencode_tasks: int | None = None,
+                orders: dict[int, list[int]] | None = None) -> list[Result]:
     """:func:`solve_many` without the thread setting."""
     check_objective(objective)
     if samples is not None and not 1 <= samples <= MAX_SAMPLES:
@@ -165,6 +169,8 @@ def _solve_many(instances: Sequence[Instance], objective: str,
                                  reencode_tasks=reencode_tasks)
         dt = (time.perf_counter() - t0) / len(insts)
         for j, i in enumerate(idx):
+            if orders is not None:
+                orders[i] = [int(t) for t, _ in env.actions(j)]
             plan, val, src = plans[j], float(vals[j]), "greedy"
             if best is not None:
                 sval, splan, k = best[j]

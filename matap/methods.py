@@ -101,6 +101,7 @@ METHODS: dict[str, str] = {
     # (non-delay decoding, the -nd checkpoints; the paper's action space is policy-paper)
     "policy": "matap.learned.inference:solve_greedy",
     "policy-sample": "matap.learned.inference:solve_sample",
+    "policy-pilot": "matap.learned.pilot:solve",  # policy's plan + a rollout along its order
     "policy-paper": "matap.learned.inference:solve_greedy_paper",
     "policy-paper-sample": "matap.learned.inference:solve_sample_paper",
 }

@@ -22,11 +22,13 @@ METHOD_COLOURS: dict[str, str] = {
     "fcfs-append": "#A86F00", "spt-append": "#8F3A00", "lpt-append": "#A89C00",  # darker
     "fcfs-nd": "#F3C466", "spt-nd": "#F09A66", "lpt-nd": "#C9BE2E",  # lighter / olive
     "greedy": "#56B4E9",        # sky blue
+    "pilot": "#17BECF",         # cyan (a rollout of the -nd rule)
     "insertion": "#66C2A5",     # teal
     "ls": "#0072B2",            # blue
     "lns": "#009E73",           # green
     "policy": "#E7298A",        # magenta (the shipped policy, non-delay decoding)
     "policy-sample": "#54278F",  # dark purple
+    "policy-pilot": "#BC80BD",  # lilac (the policy's plan + a rollout along its order)
     "policy-paper": "#CC79A7",  # pink (the paper's action space)
     "policy-paper-sample": "#7B3294",  # purple
     "cpsat": "#000000",         # black
@@ -40,7 +42,7 @@ METHOD_COLOURS: dict[str, str] = {
 }
 METHOD_MARKERS: dict[str, str] = {
     "fcfs": "o", "spt": "v", "lpt": "^", "greedy": "s", "insertion": "P", "ls": "D", "lns": "X",
-    "policy": "*", "policy-sample": "h",
+    "policy": "*", "policy-sample": "h", "pilot": "8", "policy-pilot": "H",
     "policy-paper": "*", "policy-paper-sample": "h", "cpsat": "o", "mip": "s", "mip-highs": "d", "enum": "x",
     "bnb": "+", "seq-exact": "p", "seq-ls": "<", "pooled": ">",
 }

@@ -116,3 +116,13 @@ def test_pilot_rule_and_width_must_be_known():
     for w in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="width"):
             registry.solve("pilot", inst, "cmax", width=w)
+
+
+def test_pilot_time_limit_is_checked_inside_a_step():
+    """A budget spent within a step stops before the next completion, not after the step's
+    every candidate (at 150 tickets one step took 5 s past a 0.01 s limit)."""
+    inst = generate(20, agents=dict(AGENTS[2]), seed=3)
+    base = registry.solve("lpt-nd", inst, "cmax")
+    res = registry.solve("pilot", inst, "cmax", time_limit=0.0)
+    assert res.meta["stopped"] and res.meta["steps"] == 1 and res.meta["completions"] == 1
+    assert _seqs(res.plan) == _seqs(base.plan) and res.value == pytest.approx(base.value)

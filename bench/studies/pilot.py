@@ -12,9 +12,12 @@ after each one. This study measures what that costs and gains on the very instan
 (``--table1``), so every column is paired.
 
 Usage: ``python -m matap.bench.studies.pilot [--workers 2] [--counts 20:128,40:64,60:16,80:8,100:2]
-[--widths all,2,4] [--table1 reports/table1/results.csv] [--out reports/pilot]
-[--summary-only]``. ``--widths``: the option ``width`` of each run (``all``: every candidate,
-the main tables; K: only the rule's first K candidates are completed, a second table).
+[--widths all,2,4] [--policy-widths 2,4] [--table1 reports/table1/results.csv]
+[--out reports/pilot] [--summary-only]``. ``--widths``: the option ``width`` of each ``pilot``
+run (``all``: every candidate, the main tables; K: only the rule's first K candidates are
+completed, a second table); ``--policy-widths``: the same for ``policy-pilot``
+(:mod:`matap.learned.pilot`: the rollout along the shipped policy's own order), in the second
+table.
 Resumable: ``OUT/results.csv`` is a :class:`~matap.bench.store.ResultStore` (each finished
 row committed, a torn one dropped and solved again, the folder locked while a run holds it);
 the method is deterministic, so a rerun writes the same values. The 200-ticket
@@ -26,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
 from collections import defaultdict
@@ -38,13 +42,17 @@ ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "reports" / "pilot"
 TABLE1 = ROOT / "reports" / "table1" / "results.csv"
 DEFAULT_COUNTS = {20: 128, 40: 64, 60: 16, 80: 8, 100: 2}
-FIELDS = ["instance", "objective", "width", "value", "base_value", "time_s", "steps", "completions"]
+FIELDS = ["instance", "objective", "method", "width", "value", "base_value", "time_s", "steps", "completions"]
 OBJECTIVES = ("cmax", "csum")
+METHODS = ("pilot", "policy-pilot")
 
 
 def parse_counts(text: str) -> dict[int, int]:
     """``"20:128,40:64"`` -> {20: 128, 40: 64} (tickets: instances per set); ValueError naming
-    the item otherwise."""
+    the item otherwise (also a size named twice, or one no set of the ``table1`` preset has)."""
+    from matap.bench.presets import table1
+
+    sizes = sorted({part.instances.tickets for part in table1().parts})
     out = {}
     for item in text.split(","):
         try:
@@ -53,8 +61,54 @@ def parse_counts(text: str) -> dict[int, int]:
             raise ValueError(f"--counts: expected TICKETS:COUNT, got {item!r}") from None
         if t < 1 or n < 1:
             raise ValueError(f"--counts: tickets and count must be >= 1, got {item!r}")
+        if t in out:
+            raise ValueError(f"--counts: {t} tickets named twice, in {text!r}")
+        if t not in sizes:
+            raise ValueError(f"--counts: no Table 1 set has {t} tickets (sets: "
+                             f"{', '.join(map(str, sizes))}), got {item!r}")
         out[t] = n
     return out
+
+
+def parse_width(text: str) -> str | None:
+    """A width as stored and run: ``all``, or an integer >= 1 written in ASCII digits without
+    leading zeros (``"02"`` is ``"2"``); None for anything else."""
+    w = text.strip()
+    if w == "all":
+        return w
+    if not (w.isascii() and w.isdigit()) or int(w) < 1:
+        return None
+    return str(int(w))
+
+
+def read_table1(path: Path) -> list[dict[str, str]]:
+    """The rows of Table 1's results file ``path``; MatapInputError naming ``--table1`` when it
+    cannot be read as such a table (columns ``instance``, ``method``, ``objective``, ``status``,
+    ``value``; every non-empty value a finite number >= 0), so that a bad file stops the study
+    before it solves anything."""
+    from matap.errors import MatapInputError
+
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+            header = set(rows[0]) if rows else set()
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise MatapInputError(f"--table1: cannot read {str(path)!r} ({e})") from None
+    need = ("instance", "method", "objective", "status", "value")
+    missing = [c for c in need if c not in header]
+    if missing:
+        raise MatapInputError(f"--table1: {str(path)!r} has no column {missing[0]!r} (not a "
+                              f"results.csv of matap bench)")
+    for k, r in enumerate(rows, 2):
+        v = r.get("value")
+        try:
+            ok = v in ("", None) or (np.isfinite(float(v)) and float(v) >= 0)
+        except ValueError:
+            ok = False
+        if not ok:
+            raise MatapInputError(f"--table1: {str(path)!r} line {k}: value {v!r} is not a "
+                                  f"number >= 0")
+    return rows
 
 
 def instances(counts: dict[int, int], cache: Path) -> list[tuple[str, Path]]:
@@ -70,16 +124,17 @@ def instances(counts: dict[int, int], cache: Path) -> list[tuple[str, Path]]:
     return out
 
 
-def _solve(job: tuple[str, str, str]) -> dict:
+def _solve(job: tuple[str, str, str, str]) -> dict:
     from matap import methods as registry
     from matap.instance import Instance
 
-    path, objective, width = job
+    path, objective, method, width = job
     inst = Instance.load(path)
-    res = registry.solve("pilot", inst, objective, width=None if width == "all" else int(width))
-    return {"instance": Path(path).stem, "objective": objective, "width": width,
-            "value": res.value,
-            "base_value": res.meta["base_value"], "time_s": round(res.time_s, 4),
+    res = registry.solve(method, inst, objective, width=None if width == "all" else int(width))
+    return {"instance": Path(path).stem, "objective": objective, "method": method,
+            "width": width, "value": res.value,
+            "base_value": res.meta["base_value" if method == "pilot" else "policy_value"],
+            "time_s": round(res.time_s, 4),
             "steps": res.meta["steps"], "completions": res.meta["completions"]}
 
 
@@ -92,20 +147,33 @@ def _valid(r: dict[str, str]) -> bool:
     except (TypeError, ValueError, KeyError):
         return False
     return all(np.isfinite(x) and x >= 0 for x in nums) and (
-        r.get("width") == "all" or str(r.get("width", "")).isdigit())
+        parse_width(str(r.get("width"))) == r.get("width")) and \
+        r.get("method") in METHODS
 
 
-def run(store, jobs: list[tuple[str, str, str]], workers: int, progress: bool) -> int:
-    """Solve every (file, objective, width) of ``jobs`` whose row ``store`` (a
-    :class:`~matap.bench.store.ResultStore` keyed by instance, objective and width) lacks,
-    adding each row as it comes; returns how many were solved."""
+def _init_worker(parent: int) -> None:
+    """In each pool worker: leave Ctrl-C to the parent (which stops the pool and says so in one
+    line) and die with it."""
+    import signal
+
+    from matap.pool import die_with_parent
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent)
+
+
+def run(store, jobs: list[tuple[str, str, str, str]], workers: int, progress: bool) -> int:
+    """Solve every (file, objective, method, width) of ``jobs`` whose row ``store`` (a
+    :class:`~matap.bench.store.ResultStore` keyed by instance, objective, method and width)
+    lacks, adding each row as it comes; returns how many were solved."""
     from tqdm import tqdm
 
-    todo = [j for j in jobs if (Path(j[0]).stem, j[1], j[2]) not in store]
+    todo = [j for j in jobs if (Path(j[0]).stem, j[1], j[2], j[3]) not in store]
     if not todo:
         return 0
     bar = tqdm(total=len(todo), desc="pilot", disable=not progress, file=sys.stderr)
-    with get_context("spawn").Pool(min(workers, len(todo))) as pool:
+    with get_context("spawn").Pool(min(workers, len(todo)), initializer=_init_worker,
+                                   initargs=(os.getpid(),)) as pool:
         for row in pool.imap_unordered(_solve, todo):
             store.add({k: str(v) for k, v in row.items()})
             bar.update()
@@ -128,13 +196,13 @@ def _margin(c: dict, m: str | None, insts: list[str], ref: str = "pilot") -> str
     return f"{d.mean():+.2f} ({se:.2f})"
 
 
-def _name(width: str) -> str:
-    """The column of a width: ``pilot`` (every candidate) or ``pilot-wK``."""
-    return "pilot" if width == "all" else f"pilot-w{width}"
+def _name(method: str, width: str) -> str:
+    """The column of a run: ``pilot`` (every candidate), ``pilot-wK``, ``policy-pilot-wK``."""
+    return method if width == "all" else f"{method}-w{width}"
 
 
 def summary(rows: list[dict], table1_rows: list[dict], label_of: dict[str, str],
-            counts: dict[int, int], widths: list[str], command: str) -> str:
+            counts: dict[int, int], runs: list[tuple[str, str]], command: str) -> str:
     """The report: per objective and set, mean change against FCFS of the best non-learned
     constructive method, ``ls``, ``policy`` and ``pilot``, the paired margins and the time;
     then the same for each width."""
@@ -147,10 +215,11 @@ def summary(rows: list[dict], table1_rows: list[dict], label_of: dict[str, str],
             val[(r["instance"], r["method"], r["objective"])] = float(r["value"])
     secs: dict[tuple, float] = {}
     for r in rows:
-        if r["width"] in widths:
-            val[(r["instance"], _name(r["width"]), r["objective"])] = float(r["value"])
-            secs[(r["instance"], _name(r["width"]), r["objective"])] = float(r["time_s"])
-    names = [_name(w) for w in widths]
+        if (r["method"], r["width"]) in runs:
+            name = _name(r["method"], r["width"])
+            val[(r["instance"], name, r["objective"])] = float(r["value"])
+            secs[(r["instance"], name, r["objective"])] = float(r["time_s"])
+    names = [_name(m, w) for m, w in runs]
     methods = (*CONSTRUCTIVE, "ls", "policy", *names)
     cells: dict = defaultdict(lambda: defaultdict(dict))  # (label, obj) -> method -> inst -> %
     for (inst, m, obj), v in val.items():
@@ -199,9 +268,11 @@ def summary(rows: list[dict], table1_rows: list[dict], label_of: dict[str, str],
                      f"{_margin(c, 'policy', insts, names[0])} | {t:.2f} |")
         L.append("")
     if len(names) > 1:
-        L += ["## The option `width` (only the rule's first K candidates completed)", "",
-              "Same instances; `pilot-wK` is `pilot` with option `width` K (`pilot` completes "
-              "every candidate).", ""]
+        L += ["## The option `width`, and `policy-pilot`", "",
+              "Same instances; `pilot-wK` is `pilot` with option `width` K (only the rule's "
+              "first K candidates of a step are completed; `pilot` completes every candidate); "
+              "`policy-pilot-wK` completes along the shipped policy's own greedy order instead "
+              "of the rule (learned/pilot.py; never worse than `policy`).", ""]
         for obj in OBJECTIVES:
             L += [f"### {obj}", "",
                   "| set | method | instances | change | vs best constructive (SE) | "
@@ -222,14 +293,28 @@ def summary(rows: list[dict], table1_rows: list[dict], label_of: dict[str, str],
     return "\n".join(L) + "\n"
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors are :class:`~matap.errors.MatapInputError` (one line, exit 2 from
+    the command), not the usage and the message."""
+
+    def error(self, message: str):  # type: ignore[override]
+        from matap.errors import MatapInputError
+
+        raise MatapInputError(message)
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    """The study (module docstring); bad flags raise :class:`~matap.errors.MatapInputError`
+    naming the flag, before anything is solved or written."""
+    ap = _Parser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--counts", default=",".join(f"{t}:{n}" for t, n in DEFAULT_COUNTS.items()),
                     help="TICKETS:COUNT,...: instances per Table 1 set size (default "
                          "%(default)s; sizes not named are left out)")
     ap.add_argument("--widths", default="all,2,4",
-                    help="the option width of each run, 'all' for every candidate (default "
-                         "%(default)s; the first is the main table's)")
+                    help="the option width of each pilot run, 'all' for every candidate "
+                         "(default %(default)s; the first is the main table's)")
+    ap.add_argument("--policy-widths", default="2,4",
+                    help="the same for policy-pilot ('' for none; default %(default)s)")
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     ap.add_argument("--table1", type=Path, default=TABLE1,
                     help="Table 1's results (default reports/table1/results.csv)")
@@ -244,31 +329,34 @@ def main(argv: list[str] | None = None) -> int:
         counts = parse_counts(a.counts)
     except ValueError as e:
         ap.error(str(e))
-    widths = [w.strip() for w in a.widths.split(",")]
-    if not widths or any(w != "all" and not (w.isdigit() and int(w) >= 1) for w in widths) \
-            or len(set(widths)) != len(widths):
-        ap.error(f"--widths: expected distinct 'all' or integers >= 1, got {a.widths!r}")
+    runs = []
+    for flag, method, text, need in (("--widths", "pilot", a.widths, True),
+                                     ("--policy-widths", "policy-pilot", a.policy_widths, False)):
+        ws = [parse_width(w) for w in text.split(",")] if text.strip() else []
+        if (need and not ws) or len(set(ws)) != len(ws) or None in ws:
+            ap.error(f"{flag}: expected distinct 'all' or integers >= 1, got {text!r}")
+        runs += [(method, w) for w in ws]
     if a.workers < 1:
         ap.error(f"--workers: must be >= 1, got {a.workers}")
     if not a.table1.is_file():
         ap.error(f"--table1: no such file: {a.table1}")
+    t1 = read_table1(a.table1)
     from matap.bench.header import study_command
     from matap.bench.store import ResultStore
 
     files = instances(counts, a.instance_cache)
     label_of = {p.stem: lab for lab, p in files}
-    with a.table1.open(newline="") as f:
-        t1 = list(csv.DictReader(f))
     command = study_command("matap.bench.studies.pilot",
                             [x for x in (argv if argv is not None else sys.argv[1:])
                              if x != "--summary-only"])
-    with ResultStore(a.out, FIELDS, ("instance", "objective", "width"), valid=_valid) as store:
+    with ResultStore(a.out, FIELDS, ("instance", "objective", "method", "width"),
+                     valid=_valid) as store:
         if not a.summary_only:
             t0 = time.perf_counter()
-            n = run(store, [(str(p), o, w) for w in widths for _, p in files
+            n = run(store, [(str(p), o, m, w) for m, w in runs for _, p in files
                             for o in OBJECTIVES], a.workers, not a.no_progress)
             print(f"pilot: {n} runs in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-        text = summary(list(store.rows.values()), t1, label_of, counts, widths, command)
+        text = summary(list(store.rows.values()), t1, label_of, counts, runs, command)
     (a.out / "summary.md").write_text(text)
     print(text)
     return 0
