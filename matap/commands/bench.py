@@ -18,7 +18,9 @@ def add_arguments(p) -> None:
     p.add_argument("--objective", help="cmax or csum (default: both)")
     p.add_argument("--time-limit", type=float, default=None, help="seconds per method run")
     p.add_argument("--out", help="output folder (default reports/PRESET, or out/bench)")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (default 1)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: 1 with --instances, else 2 or the "
+                        "CPU count if smaller)")
     p.add_argument("--scheduler", default=None,
                    help="Dask distributed scheduler address (tcp://host:8786) instead of local")
     p.add_argument("--seed", type=int, default=0, help="seed passed to every method (0..2**31-1)")
