@@ -129,6 +129,9 @@ def rollout(state: State, order, objective: str, *, width: int | None = None,
                 break
         state.step(t, join_agents(state, t), check=False)
     final = chosen if stopped else state
+    if chosen is not None and chosen.objective_value(objective) < \
+            final.objective_value(objective) - _TIE:
+        final = chosen  # fortified; never taken while the list is sequentially consistent
     return final, {"steps": steps, "completions": completions, "base_value": base_value,
                    "stopped": stopped}
 
