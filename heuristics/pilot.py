@@ -28,8 +28,8 @@ Cost: at step k one completion of the remaining n - k steps per candidate, so ab
 n^2 |N| / 2 MDP steps for n tasks and |N| candidates per step: about 3.5 s for 40 tickets
 (about 100 tasks) on this project's CPU, 47 s for 100, growing like n^3 with the size
 (measured, ``reports/pilot/summary.md``, ``python -m matap.bench.studies.pilot``); with
-``width`` 2 about 0.2 s and 3 s at 200 tickets. The learned ``policy`` ranks the same
-candidate sets with a network instead of completions.
+``width`` 2 about 0.2 s and 5 s at 200 tickets (``reports/pilot/200t``). The learned
+``policy`` ranks the same candidate sets with a network instead of completions.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ import time
 import numpy as np
 
 from matap.instance import Instance
-from matap.mdp import InfeasibleInstance, State, check_objective, objective_from_rewards
+from matap.mdp import InfeasibleInstance, State, check_objective
 from matap.result import Result
 
 from .rules import _TIE, RULES, decode_nondelay, join_agents, nondelay_candidates, priority_order
@@ -48,23 +48,12 @@ from .rules import _TIE, RULES, decode_nondelay, join_agents, nondelay_candidate
 DEFAULT_RULE = {"csum": "spt", "cmax": "lpt"}
 
 
-def _complete(state: State, order: np.ndarray, task: int, objective: str,
-              bound: float = np.inf) -> State:
-    """A copy of ``state`` that takes ``task`` (``join`` agents) and is completed by the
-    non-delay reading of the priority list ``order``; the completion stops early (the copy is
-    then not ``done``) once its partial objective reaches ``bound`` - 1e-9: both objectives only
-    grow along a construction, so such a completion cannot end below the bound."""
-    inst = state.inst
+def _complete(state: State, order: np.ndarray, task: int) -> State:
+    """A copy of ``state`` that takes ``task`` (``join`` agents), completed by the non-delay
+    reading of the priority list ``order``."""
     nxt = state.copy()
     nxt.step(task, join_agents(nxt, task), check=False)
-    if objective == "cmax":
-        def stop(st: State) -> bool:
-            return st.max_ready >= bound - _TIE
-    else:
-        def stop(st: State) -> bool:
-            return objective_from_rewards(inst, st.rewards["csum"], "csum") >= bound - _TIE
-    if not stop(nxt):
-        decode_nondelay(nxt, order, stop=stop if np.isfinite(bound) else None)
+    decode_nondelay(nxt, order)
     return nxt
 
 
@@ -110,7 +99,7 @@ def rollout(state: State, order, objective: str, *, width: int | None = None,
             steps += 1
             t = cand[0]
             if chosen is None:  # the first branching step: the list's own plan
-                chosen = _complete(state, order, t, objective)
+                chosen = _complete(state, order, t)
                 chosen_value = base_value = chosen.objective_value(objective)
                 completions += 1
             # else: the list's choice here is what the kept completion took next (the list is
@@ -119,12 +108,11 @@ def rollout(state: State, order, objective: str, *, width: int | None = None,
                 if deadline is not None and time.perf_counter() >= deadline:
                     stopped = True  # checked before every completion: one step can take seconds
                     break
-                done = _complete(state, order, c, objective, bound=chosen_value)
+                done = _complete(state, order, c)
                 completions += 1
-                if done.done:
-                    v = done.objective_value(objective)
-                    if v < chosen_value - _TIE:
-                        t, chosen, chosen_value = c, done, v
+                v = done.objective_value(objective)
+                if v < chosen_value - _TIE:
+                    t, chosen, chosen_value = c, done, v
             if stopped:
                 break
         state.step(t, join_agents(state, t), check=False)

@@ -243,15 +243,13 @@ def decode_insert(state: State, order: Sequence[int] | np.ndarray, choice: str =
     return tt, fallbacks
 
 
-def decode_nondelay(state: State, order: Sequence[int] | np.ndarray, choice: str = "join",
-                    stop: Callable[[State], bool] | None = None) -> int:
+def decode_nondelay(state: State, order: Sequence[int] | np.ndarray, choice: str = "join") -> int:
     """Complete ``state`` with the non-delay reading: at each step, among the valid tasks whose
     earliest start (max over the required skills of the earliest allowed agent's ``avail``; the
     bound agent where one is bound) is smallest (within 1e-9), the one ranked first in ``order``.
     Its agents: ``join``, the lowest-index allowed agent of each skill that is there by that
     start; ``arrival``, the earliest one. Returns how often the task taken was not the first
-    remaining task of the list. ``stop``: called after each step; where it returns True the
-    construction ends there, unfinished (``state.done`` tells)."""
+    remaining task of the list."""
     inst = state.inst
     T, S = inst.n_tasks, inst.n_skills
     order = np.asarray(order, dtype=np.int64)
@@ -281,8 +279,6 @@ def decode_nondelay(state: State, order: Sequence[int] | np.ndarray, choice: str
             k = int(np.argmax(av <= est[t] + _TIE)) if choice == "join" else int(np.argmin(av))
             agents.append(int(fa[k]))
         state.step(t, agents, check=False)
-        if stop is not None and stop(state):
-            break
         for s in inst.task_skills[t].tolist():
             E[s] = skill_earliest(state, s)
     return deviations

@@ -68,3 +68,7 @@ def tiny_instances(d: Path, n: int = 3) -> Path:
                     name=f"s{seed}").save(d / f"s{seed}.json")
     return d
 
+
+def sequences(plan) -> list[list[int]]:
+    """Every agent's task sequence of ``plan`` as plain ints (to compare two plans exactly)."""
+    return [list(map(int, q)) for q in plan.sequences]

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import sequences
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -19,10 +20,6 @@ from matap.plan import evaluate
 
 AGENTS = [{"DR": 2, "HW": 2, "WR": 1, "WS": 1}, {"DR": 3, "HW": 2, "WR": 2, "WS": 1},
           {"DR": 8, "HW": 8, "WR": 3, "WS": 2}]
-
-
-def _seqs(plan) -> list[list[int]]:
-    return [list(map(int, q)) for q in plan.sequences]
 
 
 @settings(max_examples=25, deadline=None)
@@ -38,7 +35,7 @@ def test_pilot_is_feasible_and_never_worse_than_its_rule(seed, tickets, ag, obje
     assert res.meta["base_value"] == pytest.approx(base.value)
     assert res.value <= base.value + 1e-9
     again = registry.solve("pilot", inst, objective, rule=rule)
-    assert _seqs(again.plan) == _seqs(res.plan)
+    assert sequences(again.plan) == sequences(res.plan)
 
 
 @settings(max_examples=10, deadline=None)
@@ -79,7 +76,7 @@ def test_pilot_equals_a_rollout_on_the_batched_environment(seed, tickets, ag, ob
         env.step(tt, env.join_agents(tt))
     res = registry.solve("pilot", inst, objective, rule=rule)
     assert res.value == pytest.approx(float(env.objective(objective)[0]))
-    assert _seqs(res.plan) == _seqs(env.plans()[0])
+    assert sequences(res.plan) == sequences(env.plans()[0])
 
 
 def test_pilot_stops_at_its_time_limit_no_worse_than_its_rule():
@@ -104,9 +101,9 @@ def test_a_narrower_pilot_is_its_rule_at_width_1_and_never_worse_than_it(seed, t
     assert evaluate(inst, res.plan).objective(objective) == pytest.approx(res.value)
     assert res.value <= base.value + 1e-9
     if width == 1:
-        assert _seqs(res.plan) == _seqs(base.plan) and res.meta["completions"] == 0
+        assert sequences(res.plan) == sequences(base.plan) and res.meta["completions"] == 0
     wide = registry.solve("pilot", inst, objective, width=100)
-    assert _seqs(wide.plan) == _seqs(registry.solve("pilot", inst, objective).plan)
+    assert sequences(wide.plan) == sequences(registry.solve("pilot", inst, objective).plan)
 
 
 def test_pilot_rule_and_width_must_be_known():
@@ -125,4 +122,4 @@ def test_pilot_time_limit_is_checked_inside_a_step():
     base = registry.solve("lpt-nd", inst, "cmax")
     res = registry.solve("pilot", inst, "cmax", time_limit=0.0)
     assert res.meta["stopped"] and res.meta["steps"] == 1 and res.meta["completions"] == 1
-    assert _seqs(res.plan) == _seqs(base.plan) and res.value == pytest.approx(base.value)
+    assert sequences(res.plan) == sequences(base.plan) and res.value == pytest.approx(base.value)

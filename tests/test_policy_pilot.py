@@ -6,6 +6,7 @@ whatever the time limit leaves it to be (never worse than the policy either)."""
 from __future__ import annotations
 
 import pytest
+from helpers import sequences
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -17,10 +18,6 @@ from matap.plan import evaluate  # noqa: E402
 
 AGENTS = [{"DR": 2, "HW": 2, "WR": 1, "WS": 1}, {"DR": 3, "HW": 2, "WR": 2, "WS": 1},
           {"DR": 8, "HW": 8, "WR": 3, "WS": 2}]
-
-
-def _seqs(plan) -> list[list[int]]:
-    return [list(map(int, q)) for q in plan.sequences]
 
 
 @settings(max_examples=12, deadline=None)
@@ -35,7 +32,7 @@ def test_policy_pilot_is_never_worse_than_the_policy(seed, tickets, ag, objectiv
     assert res.meta["policy_value"] == pytest.approx(pol.value)
     assert res.value <= pol.value + 1e-9
     if width == 1:
-        assert _seqs(res.plan) == _seqs(pol.plan) and res.meta["completions"] == 0
+        assert sequences(res.plan) == sequences(pol.plan) and res.meta["completions"] == 0
 
 
 def test_policy_pilot_rollout_starts_from_the_policys_plan_and_stops_at_its_limit():
@@ -47,7 +44,7 @@ def test_policy_pilot_rollout_starts_from_the_policys_plan_and_stops_at_its_limi
     orders: dict = {}
     pol = solve_many([inst], "cmax", nondelay=True, orders=orders)[0]
     final, stats = rollout(State(inst, safe=True), orders[0], "cmax", width=1)
-    assert _seqs(final.plan()) == _seqs(pol.plan) and stats["completions"] == 0
+    assert sequences(final.plan()) == sequences(pol.plan) and stats["completions"] == 0
     _, stats = rollout(State(inst, safe=True), orders[0], "cmax", width=2)
     assert stats["base_value"] == pytest.approx(pol.value)
     cut = registry.solve("policy-pilot", inst, "cmax", time_limit=1e-6)
