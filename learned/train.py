@@ -18,6 +18,12 @@ Phase 1, imitation. Training instances are drawn from :mod:`matap.datacenter` wi
   tasks tried per step, up to ``--lookahead-passes`` improving passes), which differs from the
   greedy plan at a few steps; those steps are stored (``focus``) and ``--focus P`` puts a
   row's depth on one of them with probability P;
+* ``regret-nd``: the ``--init`` policy's own greedy plan with, for every step of its order
+  and every other candidate of the step, the value of the completion after that candidate
+  (the order as its own completion rule, :func:`matap.learned.keep.one_task_deviations`); the
+  task loss of a step is then cost-sensitive (:func:`imitation_loss` ``regret``: the
+  cross-entropy against softmax(-regret / ``--regret-temp``) or, ``--regret-loss expected``,
+  the expected regret), one round of approximate policy iteration on the policy's own states;
 * ``opt-nd``: ``best-nd``, replaced on small instances (:data:`OPT_ND_MAX_TASKS`) by the best
   non-delay plan (:func:`matap.heuristics.nd_search.best_nondelay`, the proven optimum on
   every instance of the ``gaps`` preset), replayed in its own order.
@@ -92,9 +98,11 @@ PG_SEED0 = 3_100_000
 #: phase 3: its replay generator starts at PG_GEN_SEED + 7919 * seed + the step it starts at
 PG_GEN_SEED = 13
 TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd",
-            "lookahead-nd")
+            "lookahead-nd", "regret-nd")
 #: the teachers that need the ``--init`` policy
-POLICY_TEACHERS = ("sample-nd", "lookahead-nd")
+POLICY_TEACHERS = ("sample-nd", "lookahead-nd", "regret-nd")
+#: ``regret-nd``'s task losses (:func:`imitation_loss` ``regret_loss``)
+REGRET_LOSSES = ("soft", "expected")
 #: the ``opt-nd`` teacher searches every non-delay plan of the instances with at most this many
 #: tasks (about 12 tickets), within :data:`OPT_ND_NODES` search nodes; larger ones get ``best-nd``
 OPT_ND_MAX_TASKS = 30
@@ -153,6 +161,8 @@ class TrainConfig:
     keep_sets: bool = False  # imitation targets: the keeping set of each step (learned/keep.py)
     improve_passes: int = 0  # > 0: improve each teacher entry's order (keep.improve_order)
     teacher_workers: int = 1  # processes computing teacher data (same entries for any number)
+    regret_temp: float = 0.5  # regret-nd: temperature of the soft targets (points of percent)
+    regret_loss: str = "soft"  # regret-nd: soft (cross-entropy) or expected (expected regret)
 
 
 # ---------------------------------------------------------------------------------- teachers
@@ -277,6 +287,33 @@ def lookahead_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
         yield d
 
 
+def regret_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
+                   progress: bool = False):
+    """The ``regret-nd`` teacher's data: per instance ``model``'s own greedy non-delay plan,
+    its ``order`` and every one-task deviation from that order with the value of its
+    completion (``pairs`` [step, task] and ``vals``: :func:`matap.learned.keep.one_task_deviations`,
+    the order as its own completion rule), from which :func:`regret_matrix` gives the regret
+    of every candidate at every step of the policy's own construction. The run then trains on
+    those regrets (``imitation_loss`` ``regret``): approximate policy iteration, one round, on
+    the states the policy itself visits. Yields one entry per instance."""
+    from tqdm import tqdm
+
+    from .keep import one_task_deviations
+
+    model.eval()
+    for s in tqdm(seeds, desc="teacher", disable=not progress):
+        inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
+        env = construct(model, [inst], nondelay=True)
+        order = [t for t, _ in env.actions(0)]
+        value, pairs, vals, _ = one_task_deviations(inst, order, cfg.objective)
+        plan = env.plans()[0]
+        yield {"seed": s, "fcfs": fcfs_value(inst, cfg.objective),
+               "value": evaluate(inst, plan).objective(cfg.objective),
+               "sequences": [list(map(int, q)) for q in plan.sequences], "order": order,
+               "pairs": [[int(i), int(c)] for i, c in pairs],
+               "vals": [float(x) for x in vals.tolist()], "order_value": value}
+
+
 def teacher_plan_opt_nd(inst: Instance, objective: str) -> tuple[Plan, float, dict]:
     """The ``opt-nd`` teacher: the ``best-nd`` plan (with its rule to follow) or, on an
     instance of at most :data:`OPT_ND_MAX_TASKS` tasks, the best non-delay plan found by the
@@ -363,6 +400,17 @@ def teacher_order(inst: Instance, d: dict) -> list[int]:
     return [t for t, _ in env.actions(0)]
 
 
+def regret_matrix(n_tasks: int, order: list[int], value: float, pairs: list, vals) -> np.ndarray:
+    """(len(order), n_tasks) regrets for :func:`imitation_loss` ``regret``: the completion
+    value of every (step, task) pair of ``pairs`` (``vals``; the order's own task at a step has
+    ``value``), minus the step's best, in points of percent of ``value``; inf elsewhere."""
+    q = np.full((len(order), n_tasks), np.inf)
+    q[np.arange(len(order)), np.asarray(order)] = value
+    for (i, c), x in zip(pairs, vals, strict=True):
+        q[int(i), int(c)] = float(x)
+    return 100.0 * (q - q.min(1, keepdims=True)) / value
+
+
 def keep_entry(inst: Instance, d: dict, objective: str) -> dict:
     """The cached keeping sets of teacher entry ``d`` (``keep.jsonl``): ``{"seed", "keep"}``,
     ``keep`` None where the entry has no order to follow (neither ``order`` nor ``follow``)
@@ -425,7 +473,9 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
                    focus: list | None = None, focus_p: float = 0.0,
                    focus_weight: float = 1.0, row_weight: torch.Tensor | None = None,
                    temperature: float = 1.0, depth: torch.Tensor | None = None,
-                   reduction: str = "mean", keep: list | None = None
+                   reduction: str = "mean", keep: list | None = None,
+                   regret: list | None = None, regret_temp: float = 0.5,
+                   regret_loss: str = "soft"
                    ) -> tuple[torch.Tensor, dict]:
     """Loss of one batch (module docstring); returns (loss, stats). ``nondelay``: the replay
     and the targets keep to the non-delay set and the task distribution is the one non-delay
@@ -460,7 +510,19 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
     (:func:`matap.learned.keep.keep_sets`: the tasks after which that order still reaches the
     plan's value), or None. On a row with sets (which must follow its order, ``follow``), the
     task loss of a decoded step is -log of the probability of that step's set instead of the
-    teacher's one task; the replay still takes the teacher's task."""
+    teacher's one task; the replay still takes the teacher's task.
+
+    ``regret``: per plan, an (L, T) array of the regret (points of percent of the plan's
+    value, >= 0; inf where a task is not a candidate) of taking each task at each step of
+    its construction order (:func:`regret_matrix`), or None. On a row with regrets (which
+    must follow its order), the task loss of a decoded step is the cross-entropy against
+    softmax(-regret / ``regret_temp``) over the step's candidates (cost-sensitive: a
+    candidate as good as the best is as much a target as the best, a much worse one is not);
+    a step whose candidates all have the same regret weighs 0. ``regret_loss`` ``expected``:
+    the task loss is instead the expected regret under the step's task distribution."""
+    if regret_loss not in REGRET_LOSSES:
+        raise ValueError(f"regret_loss must be one of {', '.join(REGRET_LOSSES)}, "
+                         f"got {regret_loss!r}")
     if reduction not in ("mean", "sum"):
         raise ValueError(f"reduction must be mean or sum, got {reduction!r}")
     env = BatchedEnv(instances, safe=True, device=device)
@@ -505,6 +567,18 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
                 km[b, i, ts] = True
         kmat = torch.as_tensor(km, device=dv)
         has_keep = torch.tensor([k is not None for k in keep], device=dv)
+    rmat = None
+    if regret is not None and any(r is not None for r in regret):
+        if order is None or any(r is not None and f is None
+                                for r, f in zip(regret, follow, strict=True)):
+            raise ValueError("regret: a row with regrets must follow its order")
+        L = max(len(r) for r in regret if r is not None)
+        rm = np.full((env.B, L, env.T), np.inf)
+        for b, r in enumerate(regret):
+            if r is not None:
+                rm[b, : len(r), : np.shape(r)[1]] = r
+        rmat = torch.as_tensor(rm, dtype=torch.float32, device=dv)
+        has_r = torch.tensor([r is not None for r in regret], device=dv)
     with torch.no_grad():
         while True:
             act = ((nt - env.n_remaining) < depth) & ~env.done
@@ -550,8 +624,26 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
                                cons)
         logp = torch.log_softmax(tl / temperature if temperature != 1.0 else tl, dim=1)
         lt = -torch.logsumexp(logp.masked_fill(~tset, -1e9), dim=1)
-        hits += int((tset[env.rows, tl.argmax(1)] & live).sum())
         w = live.float()
+        if rmat is not None:
+            at = (nt - env.n_remaining).clamp(max=rmat.shape[1] - 1)
+            r = rmat[env.rows, at]
+            ok = torch.isfinite(r) & obs.valid & has_r[:, None]
+            rz = r.masked_fill(~ok, 0.0)
+            spread = (rz.masked_fill(~ok, -torch.inf).amax(1)
+                      - rz.masked_fill(~ok, torch.inf).amin(1))
+            okr = ok.clone()
+            okr[~ok.any(1), 0] = True  # rows without candidates: a dummy, weighed 0 below
+            soft = torch.softmax((-rz / regret_temp).masked_fill(~okr, -torch.inf), dim=1)
+            if regret_loss == "expected":  # the policy's expected regret at the step
+                lsoft = (logp.exp() * rz.masked_fill(~okr, 0.0)).sum(1)
+            else:
+                lsoft = -(soft * logp.masked_fill(~okr, 0.0)).sum(1)
+            lt = torch.where(has_r, lsoft, lt)
+            w = w * torch.where(has_r, (ok.any(1) & (spread > 1e-9)).float(),
+                                torch.ones_like(w))
+            tset = torch.where(has_r[:, None], ok & (rz <= 1e-9), tset)
+        hits += int((tset[env.rows, tl.argmax(1)] & live).sum())
         if fmat is not None:
             at_focus = (fmat == (nt - env.n_remaining)[:, None]).any(1) & live
             f_n += int(at_focus.sum())
@@ -753,6 +845,9 @@ def teacher_entries(model: PolicyNet | None, seeds: list[int], cfg: TrainConfig,
         return
     if cfg.teacher == "lookahead-nd":
         yield from lookahead_teacher(model, seeds, cfg, progress)
+        return
+    if cfg.teacher == "regret-nd":
+        yield from regret_teacher(model, seeds, cfg, progress)
         return
     for s in tqdm(seeds, desc="teacher", disable=not progress):
         inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
@@ -1069,9 +1164,15 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         focus = ([d.get("focus") for d in batch_d]
                  if cfg.focus > 0 or cfg.focus_weight != 1 else None)
         keep = [keep_of.get(d["seed"]) for d in batch_d] if cfg.keep_sets else None
+        regret = None
+        if cfg.teacher == "regret-nd":
+            regret = [regret_matrix(inst.n_tasks, d["order"], d["order_value"], d["pairs"],
+                                    d["vals"]) for inst, d in zip(insts, batch_d, strict=True)]
         loss, st = imitation_loss(model, insts, plans, gen, mcfg.reencode, dev,
                                   nondelay=cfg.nondelay, follow=follow, focus=focus,
-                                  focus_p=cfg.focus, focus_weight=cfg.focus_weight, keep=keep)
+                                  focus_p=cfg.focus, focus_weight=cfg.focus_weight, keep=keep,
+                                  regret=regret, regret_temp=cfg.regret_temp,
+                                  regret_loss=cfg.regret_loss)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)

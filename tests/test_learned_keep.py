@@ -197,3 +197,123 @@ def test_improve_order_is_a_steepest_descent_over_the_oracles_completions(seed: 
     o4, v4, _ = improve_order(inst, order, objective, passes=4)
     assert v4 <= v1 + 1e-9
     assert evaluate(inst, _replay(inst, o4)).objective(objective) == pytest.approx(v4)
+
+
+def test_regret_matrix_is_zero_at_each_steps_best_and_inf_off_the_candidates() -> None:
+    from matap.learned.keep import one_task_deviations
+    from matap.learned.train import regret_matrix
+
+    inst = _instance(31, 5)
+    order = _random_order(inst, 31)
+    value, pairs, vals, _ = one_task_deviations(inst, order, "cmax")
+    r = regret_matrix(inst.n_tasks, order, value, pairs, vals.tolist())
+    sets, _ = replay_order(inst, order, "cmax")
+    for i, nd in enumerate(sets):
+        assert sorted(np.flatnonzero(np.isfinite(r[i])).tolist()) == nd
+        assert r[i][nd].min() == 0.0
+        q = {c: x for (j, c), x in zip(pairs, vals.tolist(), strict=True) if j == i}
+        q[order[i]] = value
+        for c in nd:
+            assert r[i, c] == pytest.approx(100 * (q[c] - min(q.values())) / value)
+
+
+def test_the_regret_loss_is_the_one_task_loss_where_only_the_teachers_task_is_free() -> None:
+    """With regret 0 for the order's task and a huge one for every other candidate the soft
+    target is the order's task, so the summed loss is the one-task loss (steps with a single
+    candidate weigh 0 in one and add -log 1 = 0 in the other); equal regrets weigh nothing;
+    a row with regrets must follow its order."""
+    from matap.learned.model import PolicyNet, make_config
+
+    torch.manual_seed(0)
+    model = PolicyNet(make_config("tiny", n_skills=4, features=3, agents="join")).eval()
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    insts = [_instance(s, 6) for s in (41, 42, 43)]
+    orders = [_random_order(i, k) for k, i in enumerate(insts)]
+    plans = [_replay(i, o) for i, o in zip(insts, orders, strict=True)]
+
+    def loss(regret, follow=orders):
+        gen = torch.Generator().manual_seed(5)
+        return imitation_loss(model, insts, plans, gen, 2, nondelay=True, follow=follow,
+                              regret=regret, reduction="sum", depth=torch.tensor([3, 0, 5]))
+
+    base, _ = loss(None)
+    hard, flat = [], []
+    for inst, o in zip(insts, orders, strict=True):
+        sets, _ = replay_order(inst, o, "cmax")
+        h = np.full((len(o), inst.n_tasks), np.inf)
+        f = h.copy()
+        for i, nd in enumerate(sets):
+            h[i, nd] = 1e4
+            h[i, o[i]] = 0.0
+            f[i, nd] = 0.0
+        hard.append(h)
+        flat.append(f)
+    same, _ = loss(hard)
+    assert float(base.detach()) > 0
+    assert float(same.detach()) == pytest.approx(float(base.detach()), rel=1e-5)
+    assert float(loss(flat)[0].detach()) == 0.0
+    with pytest.raises(ValueError, match="follow its order"):
+        loss(hard, follow=None)
+
+
+def test_a_regret_run_trains_on_the_policys_own_order_and_its_deviations(tmp_path) -> None:
+    """``--teacher regret-nd``: each entry is the --init policy's greedy plan, in its own
+    order, with every one-task deviation and the numpy oracle's completion value of it; the
+    run trains on them (both losses)."""
+    from matap.learned.model import PolicyNet, make_config
+    from matap.learned.rollout import construct
+    from matap.learned.train import load_model, save_checkpoint
+
+    torch.manual_seed(0)
+    model = PolicyNet(make_config("tiny", n_skills=4, features=3, agents="join"))
+    init = tmp_path / "init.pt"
+    save_checkpoint(init, model, TrainConfig(objective="cmax"), {"step": 0}, None, None,
+                    ["test"])
+    for loss in ("soft", "expected"):
+        cfg = TrainConfig(objective="cmax", model="tiny", tickets=4, agents=AG, teacher="regret-nd",
+                          instances=2, epochs=2, batch=2, val=1, val_every=1, threads=1,
+                          nondelay=True, follow=True, init=str(init), regret_loss=loss,
+                          model_overrides={"features": 3, "agents": "join"})
+        train(cfg, tmp_path / loss, progress=False, log=lambda *_: None)
+        assert (tmp_path / loss / "last.pt").is_file()
+    data = [json.loads(x) for x in (tmp_path / "soft" / "teacher.jsonl").read_text().splitlines()]
+    net = load_model(init)[0]
+    for d in data:
+        inst = _instance(d["seed"], 4)
+        env = construct(net, [inst], nondelay=True)
+        assert d["order"] == [t for t, _ in env.actions(0)]
+        assert d["value"] == pytest.approx(float(env.objective("cmax")[0]))
+        state = State(inst, safe=True)
+        want = []
+        for i, t in enumerate(d["order"]):
+            for c in nondelay_candidates(state).tolist():
+                if c != t:
+                    s2 = state.copy()
+                    s2.step(c, join_agents(s2, c))
+                    decode_nondelay(s2, d["order"])
+                    want.append((i, c, evaluate(inst, s2.plan()).objective("cmax")))
+            state.step(t, join_agents(state, t))
+        got = [(i, c, v) for (i, c), v in zip(d["pairs"], d["vals"], strict=True)]
+        assert [(i, c) for i, c, _ in got] == [(i, c) for i, c, _ in want]
+        assert [v for *_, v in got] == pytest.approx([v for *_, v in want])
+
+
+def test_regret_flags_are_one_line_and_exit_2(tmp_path, capsys) -> None:
+    from matap.cli import main
+
+    base = ["train", "--objective", "cmax", "--model", "tiny", "--tickets", "4", "--agents",
+            "DR=2,HW=2,WR=1,WS=1", "--instances", "2", "--epochs", "1", "--val", "1",
+            "--threads", "1", "--no-progress", "--out", str(tmp_path / "r")]
+    nd = ["--nondelay", "--follow", "--init", str(tmp_path / "none.pt")]
+    cases = [(["--regret-temp", "0", "--teacher", "regret-nd", *nd], "--regret-temp"),
+             (["--regret-loss", "hinge", "--teacher", "regret-nd", *nd], "--regret-loss"),
+             (["--regret-loss", "expected", "--teacher", "best-nd"], "--regret"),
+             (["--teacher", "regret-nd", "--keep-sets", *nd], "regret-nd"),
+             (["--teacher", "regret-nd"], "regret-nd")]
+    for extra, flag in cases:
+        assert main([*base, *extra]) == 2, extra
+        err = capsys.readouterr().err
+        assert flag in err and "Traceback" not in err and err.count("\n") == 1, err
+    assert not (tmp_path / "r").exists()

@@ -145,6 +145,10 @@ def test_train_cli_runs_and_rejects_bad_flags(tmp_path, capsys) -> None:
     from matap.learned.train import TEACHERS
 
     assert CLI_TEACHERS == TEACHERS  # the command's early check knows every teacher
+    from matap.commands.train import REGRET_LOSSES as CLI_LOSSES
+    from matap.learned.train import REGRET_LOSSES
+
+    assert CLI_LOSSES == REGRET_LOSSES
     for flag, value in (("--teacher", "oracle"), ("--model", "huge"), ("--batch", "0"),
                         ("--features", "5"), ("--focus", "0.5"), ("--lookahead-width", "-1"),
                         ("--focus-weight", "3")):

@@ -120,8 +120,12 @@ def test_pilot_study_bad_flags_are_one_line_before_anything_is_written(tmp_path:
                         *base], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--counts" in r.stderr, r.stderr
     assert pilot.parse_width("02") == "2" and pilot.parse_width("0") is None
-    assert not pilot._valid({"value": "1", "base_value": "1", "time_s": "0", "steps": "1",
-                             "completions": "1", "method": "pilot", "width": "0"})
+    good = {"value": "1", "base_value": "1", "time_s": "0", "steps": "1", "completions": "1",
+            "method": "pilot", "width": "2"}
+    assert pilot._valid(good)
+    for key, bad in (("width", "0"), ("value", "1.01"), ("steps", "-1"), ("time_s", "nan"),
+                     ("method", "policy")):
+        assert not pilot._valid(dict(good, **{key: bad})), key
 
 
 def _children(pid: int) -> list[int]:

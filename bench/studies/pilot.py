@@ -139,14 +139,19 @@ def _solve(job: tuple[str, str, str, str]) -> dict:
 
 
 def _valid(r: dict[str, str]) -> bool:
-    """A stored row whose numbers parse (finite, non-negative): else it is dropped and solved
-    again."""
+    """A stored row whose numbers parse (finite, non-negative counts and values) and keep the
+    methods' promise (``value`` never above ``base_value``, both being fortified rollouts of
+    their base): else it is dropped and solved again."""
     try:
         nums = [float(r["value"]), float(r["base_value"]), float(r["time_s"])]
-        int(r["steps"]), int(r["completions"])
+        counts = [int(r["steps"]), int(r["completions"])]
     except (TypeError, ValueError, KeyError):
         return False
-    return all(np.isfinite(x) and x >= 0 for x in nums) and (
+    if not (all(np.isfinite(x) and x >= 0 for x in nums) and min(counts) >= 0):
+        return False
+    if nums[0] > nums[1] + 1e-6 * max(1.0, nums[1]):
+        return False
+    return (
         parse_width(str(r.get("width"))) == r.get("width")) and \
         r.get("method") in METHODS
 

@@ -10,7 +10,9 @@ ORDER = 80
 #: ``matap.learned.train.TEACHERS`` (repeated here so that a bad flag fails before torch loads;
 #: ``tests/test_learned_train.py`` checks that the two agree)
 TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd",
-            "lookahead-nd")
+            "lookahead-nd", "regret-nd")
+#: ``matap.learned.train.REGRET_LOSSES`` (likewise; checked in the same test)
+REGRET_LOSSES = ("soft", "expected")
 
 
 def add_arguments(p) -> None:
@@ -50,7 +52,9 @@ def add_arguments(p) -> None:
                         "and --samples non-delay samples of the --init policy), opt-nd (best-nd, "
                         "and on small instances the best non-delay plan), lookahead-nd (the "
                         "better of opt-nd and the --init policy's greedy plan improved by "
-                        "one-step lookahead; default ls)")
+                        "one-step lookahead), regret-nd (the --init policy's greedy plan and the "
+                        "completion value of every one-task deviation from its order: training "
+                        "on the regret of each candidate at each of its steps); default ls)")
     p.add_argument("--teacher-time", type=float, default=0.25, help="seconds of ls per instance")
     p.add_argument("--instances", type=int, default=400, help="imitation instances")
     p.add_argument("--epochs", type=float, default=4.0)
@@ -83,6 +87,12 @@ def add_arguments(p) -> None:
                         "passes over one-task deviations (learned/keep.py improve_order; needs "
                         "--nondelay --follow; cached in the run folder's improved.jsonl; "
                         "default 0: none)")
+    p.add_argument("--regret-temp", type=float, default=0.5,
+                   help="regret-nd: temperature of the soft targets softmax(-regret / T), the "
+                        "regret in points of percent of the plan's value (default 0.5)")
+    p.add_argument("--regret-loss", default="soft",
+                   help="regret-nd: soft (cross-entropy against the soft targets, default) or "
+                        "expected (the expected regret of the step's task distribution)")
     p.add_argument("--teacher-workers", type=int, default=1,
                    help="processes computing the teacher data and its improvement (one thread "
                         "each, on the CPU; the same entries for any number; default 1)")
@@ -231,6 +241,16 @@ def run(args) -> int:
     if args.keep_sets and not (args.nondelay and args.follow):
         raise MatapInputError("--keep-sets: needs --nondelay and --follow (the sets are "
                               "computed along the teacher's non-delay order)")
+    positive_float("--regret-temp", args.regret_temp)
+    if args.regret_loss not in REGRET_LOSSES:
+        raise MatapInputError(f"--regret-loss: must be one of {', '.join(REGRET_LOSSES)}, "
+                              f"got {args.regret_loss!r}")
+    regret_flags = args.regret_temp != 0.5 or args.regret_loss != "soft"
+    if regret_flags and args.teacher != "regret-nd":
+        raise MatapInputError("--regret-temp/--regret-loss: need --teacher regret-nd")
+    if args.teacher == "regret-nd" and (args.improve_passes or args.keep_sets):
+        raise MatapInputError("--teacher regret-nd: takes neither --improve-passes nor "
+                              "--keep-sets (its regrets are those of the policy's own order)")
     if not 0.0 <= args.focus <= 1.0:
         raise MatapInputError(f"--focus: must be in [0, 1], got {args.focus}")
     seed_arg("--seed", args.seed)
@@ -288,11 +308,11 @@ def run(args) -> int:
         raise MatapInputError(f"--device: must be cpu or cuda (when present), got {device!r}")
     from matap.jsonio import OutputError, check_output_path
 
-    nd_teachers = ("best-nd", "sample-nd", "opt-nd", "lookahead-nd")
+    nd_teachers = ("best-nd", "sample-nd", "opt-nd", "lookahead-nd", "regret-nd")
     if args.follow and not (args.nondelay and args.teacher in nd_teachers):
         raise MatapInputError("--follow: needs --nondelay and --teacher best-nd, sample-nd, "
-                              "opt-nd or lookahead-nd")
-    if args.teacher in ("sample-nd", "lookahead-nd") and not (
+                              "opt-nd, lookahead-nd or regret-nd")
+    if args.teacher in ("sample-nd", "lookahead-nd", "regret-nd") and not (
             args.nondelay and args.follow and args.init):
         raise MatapInputError(f"--teacher {args.teacher}: needs --nondelay --follow --init CKPT")
     if args.focus > 0 and args.teacher != "lookahead-nd":
@@ -326,7 +346,8 @@ def run(args) -> int:
         focus=args.focus, focus_weight=args.focus_weight, pg_steps=args.pg_steps,
         pg_instances=args.pg_instances, pg_samples=args.pg_samples, pg_windows=args.pg_windows,
         keep_sets=args.keep_sets, improve_passes=args.improve_passes,
-        teacher_workers=args.teacher_workers,
+        teacher_workers=args.teacher_workers, regret_temp=args.regret_temp,
+        regret_loss=args.regret_loss,
     )
     command = getattr(args, "stage_command", None) or (
         ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py"))
