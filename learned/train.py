@@ -467,6 +467,13 @@ def first_in_order(env: BatchedEnv, cons: torch.Tensor,
     return torch.where(fixed[:, None], cons & one, cons)
 
 
+def _check_follows(what: str, per_row: list, follow: list | None, order) -> None:
+    """ValueError unless every row with an entry in ``per_row`` follows its order."""
+    if order is None or any(x is not None and f is None
+                            for x, f in zip(per_row, follow, strict=True)):
+        raise ValueError(f"{what} must follow its order")
+
+
 def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan],
                    gen: torch.Generator, reencode: int, device: str = "cpu",
                    nondelay: bool = False, follow: list | None = None,
@@ -557,9 +564,7 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
                 depth[b] = max(0, int(fs[k]) - back)
     kmat = None
     if keep is not None and any(k is not None for k in keep):
-        if order is None or any(k is not None and f is None
-                                for k, f in zip(keep, follow, strict=True)):
-            raise ValueError("keep: a row with keeping sets must follow its order")
+        _check_follows("keep: a row with keeping sets", keep, follow, order)
         L = max(len(k) for k in keep if k is not None)
         km = np.zeros((env.B, L, env.T), bool)
         for b, k in enumerate(keep):
@@ -569,9 +574,7 @@ def imitation_loss(model: PolicyNet, instances: list[Instance], plans: list[Plan
         has_keep = torch.tensor([k is not None for k in keep], device=dv)
     rmat = None
     if regret is not None and any(r is not None for r in regret):
-        if order is None or any(r is not None and f is None
-                                for r, f in zip(regret, follow, strict=True)):
-            raise ValueError("regret: a row with regrets must follow its order")
+        _check_follows("regret: a row with regrets", regret, follow, order)
         L = max(len(r) for r in regret if r is not None)
         rm = np.full((env.B, L, env.T), np.inf)
         for b, r in enumerate(regret):
@@ -1157,6 +1160,8 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         if val is not None or phase == "self" or state["step"] % cfg.ckpt_every == 0:
             save_checkpoint(ckpt, model, cfg, state, opt, sched, command)
 
+    regret_of: dict[int, np.ndarray] = {}
+
     def step_on(batch_d: list[dict], phase: str) -> tuple[float, float]:
         insts = [inst_of(d["seed"]) if "inst" not in d else d["inst"] for d in batch_d]
         plans = [Plan.from_lists(d["sequences"]) for d in batch_d]
@@ -1165,9 +1170,12 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
                  if cfg.focus > 0 or cfg.focus_weight != 1 else None)
         keep = [keep_of.get(d["seed"]) for d in batch_d] if cfg.keep_sets else None
         regret = None
-        if cfg.teacher == "regret-nd":
-            regret = [regret_matrix(inst.n_tasks, d["order"], d["order_value"], d["pairs"],
-                                    d["vals"]) for inst, d in zip(insts, batch_d, strict=True)]
+        if cfg.teacher == "regret-nd":  # each entry's matrix built once per run
+            for inst, d in zip(insts, batch_d, strict=True):
+                if d["seed"] not in regret_of:
+                    regret_of[d["seed"]] = regret_matrix(inst.n_tasks, d["order"],
+                                                         d["order_value"], d["pairs"], d["vals"])
+            regret = [regret_of[d["seed"]] for d in batch_d]
         loss, st = imitation_loss(model, insts, plans, gen, mcfg.reencode, dev,
                                   nondelay=cfg.nondelay, follow=follow, focus=focus,
                                   focus_p=cfg.focus, focus_weight=cfg.focus_weight, keep=keep,

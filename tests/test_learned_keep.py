@@ -121,7 +121,8 @@ def _loss(model, insts, plans, follow, keep):
                           keep=keep)
 
 
-def test_the_set_loss_is_the_one_task_loss_on_singletons_and_never_above_it() -> None:
+def _noisy_tiny_model():
+    """A tiny join-agent network on layout 3 with perturbed weights (seeded)."""
     from matap.learned.model import PolicyNet, make_config
 
     torch.manual_seed(0)
@@ -129,6 +130,11 @@ def test_the_set_loss_is_the_one_task_loss_on_singletons_and_never_above_it() ->
     with torch.no_grad():
         for p in model.parameters():
             p.add_(0.3 * torch.randn_like(p))
+    return model
+
+
+def test_the_set_loss_is_the_one_task_loss_on_singletons_and_never_above_it() -> None:
+    model = _noisy_tiny_model()
     insts = [_instance(s, 6) for s in (21, 22, 23)]
     orders = [_random_order(i, k) for k, i in enumerate(insts)]
     plans = [_replay(i, o) for i, o in zip(insts, orders, strict=True)]
@@ -222,13 +228,7 @@ def test_the_regret_loss_is_the_one_task_loss_where_only_the_teachers_task_is_fr
     target is the order's task, so the summed loss is the one-task loss (steps with a single
     candidate weigh 0 in one and add -log 1 = 0 in the other); equal regrets weigh nothing;
     a row with regrets must follow its order."""
-    from matap.learned.model import PolicyNet, make_config
-
-    torch.manual_seed(0)
-    model = PolicyNet(make_config("tiny", n_skills=4, features=3, agents="join")).eval()
-    with torch.no_grad():
-        for p in model.parameters():
-            p.add_(0.3 * torch.randn_like(p))
+    model = _noisy_tiny_model()
     insts = [_instance(s, 6) for s in (41, 42, 43)]
     orders = [_random_order(i, k) for k, i in enumerate(insts)]
     plans = [_replay(i, o) for i, o in zip(insts, orders, strict=True)]
