@@ -111,3 +111,23 @@ def report_header(title: str, command: str | None = None, *, argv: Sequence[str]
     cmd = command if command is not None else command_line(argv)
     return [f"# {title}", "", "Produced by:", "", "```", cmd, "```", "",
             *([note, ""] if note else []), machine or machine_line(), ""]
+
+
+def command_log(out: Path, command: str, report: str = "report.md") -> list[str]:
+    """The commands whose rows ``out/results.csv`` holds, in order, with ``command`` last:
+    ``out/commands.txt``, which this appends ``command`` to (once). A folder written before
+    the log existed starts it with the command in its ``report`` (``report.md``)."""
+    log = out / "commands.txt"
+    if log.exists():
+        cmds = [c for c in log.read_text().splitlines() if c.strip()]
+    else:
+        cmds = []
+        old = out / report
+        if old.exists():
+            text = old.read_text().split("```")
+            if len(text) > 2 and text[1].strip() and "\n" not in text[1].strip():
+                cmds = [text[1].strip()]
+    if command not in cmds:
+        cmds.append(command)
+    log.write_text("\n".join(cmds) + "\n")
+    return cmds

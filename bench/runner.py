@@ -261,6 +261,7 @@ class Runner:
     scheduler: Any = None
     progress: bool = True
     redo: frozenset[str] = frozenset()  # methods whose rows (and plans) are dropped, run again
+    redo_objectives: tuple[str, ...] = ("cmax", "csum")  # ... of these objectives only
     done: dict[tuple[str, str, str], dict[str, str]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -269,7 +270,9 @@ class Runner:
         self.out = Path(self.out)
         self.store = ResultStore(self.out, COLUMNS, ("instance", "method", "objective"),
                                  valid=_valid_row,
-                                 drop=lambda r: r["method"] in self.redo or not self._has_plan(r))
+                                 drop=lambda r: (r["method"] in self.redo
+                                                 and r["objective"] in self.redo_objectives)
+                                 or not self._has_plan(r))
         try:
             (self.out / "plans").mkdir(exist_ok=True)
         except OSError as e:
@@ -285,7 +288,7 @@ class Runner:
         """Remove the plan files of the ``redo`` methods, whose rows the store dropped (a method
         that does not run again, e.g. a renamed one, leaves no orphan plans behind)."""
         for m in self.redo:
-            for obj in ("cmax", "csum"):
+            for obj in self.redo_objectives:
                 for path in (self.out / "plans").glob(f"*.{m}.{obj}.json"):
                     path.unlink(missing_ok=True)
 

@@ -311,7 +311,7 @@ def run(args) -> int:
         preset = P.Preset("custom", f"instances of {args.instances}", ())
         specs = [_Spec(f"instances of {args.instances}", files,
                        tuple(methods or ["fcfs", "spt", "lpt"]), objectives or ("cmax", "csum"),
-                       args.time_limit, where="--instances")]
+                       args.time_limit, where="--instances", shown=("cmax", "csum"))]
         out = Path(args.out or "out/bench")
     else:
         name = args.preset or "default"
@@ -334,7 +334,8 @@ def run(args) -> int:
                                getattr(part, "method_limits", ()),
                                part_options.get(part.label, {}),
                                f"config: parts[{k}]" if preset.extra.get("config")
-                               else f"preset {preset.name}: {part.label}"))
+                               else f"preset {preset.name}: {part.label}",
+                               tuple(part.objectives)))
     if iterations is not None:
         ms_all = sorted({m for spec in specs for m in spec.methods})
         takes = [m for m in ms_all if _has_option(m, "iterations")]
@@ -354,15 +355,22 @@ def run(args) -> int:
     _probe_options(specs, loaded, args.seed, workers if args.scheduler is None else 1)
     with scheduler_client(args.scheduler) as client, \
             Runner(out, workers=workers, scheduler=client,
-                   progress=not args.no_progress, redo=redo) as runner:
+                   progress=not args.no_progress, redo=redo,
+                   redo_objectives=(("cmax", "csum") if getattr(args, "objective", None) is None
+                                    else (args.objective,))) as runner:
         blocks = []
         for spec, instances, jobs in zip(specs, loaded, planned, strict=True):
             runner.verify(jobs, instances)  # stored rows re-scored: those not backed run again
             runner.check_settings(jobs)  # before any job runs: no half-run with other settings
-            blocks.append((spec.label, instances, jobs))
+            blocks.append((spec, instances, jobs))
         done_blocks = []
-        for label, instances, jobs in blocks:
+        for spec, instances, jobs in blocks:
+            label = spec.label
             rows = runner.run(jobs, instances, desc=label[:30])
+            # --objective O: the block's other objectives keep their stored rows in the report
+            rows += [runner.done[(k, m, o)] for k in instances for m in spec.methods
+                     for o in spec.shown if o not in spec.objectives
+                     and (k, m, o) in runner.done]
             paper = None
             if preset.paper == "table1":
                 first = next(iter(instances.values()))
@@ -403,6 +411,7 @@ class _Spec:
     method_limits: tuple[tuple[str, float], ...] = ()
     options: dict[str, dict[str, Any]] = field(default_factory=dict)
     where: str = ""
+    shown: tuple[str, ...] = ()  # objectives the report shows (stored rows where not run)
 
 
 def _jobs(spec: _Spec, instances: dict[str, Instance], iterations: int | None,

@@ -536,26 +536,6 @@ def _cell(s: dict[str, float] | None) -> str:
     return f"{s['regret']:.2f}% ({s['replans']:.0f})"
 
 
-def command_log(out: Path, command: str) -> list[str]:
-    """The commands whose rows ``out/results.csv`` holds, in order, with ``command`` last:
-    ``out/commands.txt``, which this appends ``command`` to (once). A folder written before
-    the log existed starts it with the command in its ``report.md``."""
-    log = out / "commands.txt"
-    if log.exists():
-        cmds = [c for c in log.read_text().splitlines() if c.strip()]
-    else:
-        cmds = []
-        old = out / "report.md"
-        if old.exists():
-            text = old.read_text().split("```")
-            if len(text) > 2 and text[1].strip() and "\n" not in text[1].strip():
-                cmds = [text[1].strip()]
-    if command not in cmds:
-        cmds.append(command)
-    log.write_text("\n".join(cmds) + "\n")
-    return cmds
-
-
 def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[str, Any]],
                  rules: list[dict[str, Any]], *, command: str, wall_s: float = 0.0,
                  workers: int = 1, limit: int | None = None) -> Path:
@@ -564,7 +544,7 @@ def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[st
     labels = [threshold_label(t) for t in THRESHOLDS]
     heads = ["once" if t == "once" else f"{t} min" for t in labels]
     n_inst = {label: len(files) for label, files in sets.items()}
-    from .header import report_header
+    from .header import command_log, report_header
 
     cmds = command_log(out, command)
     lines = report_header("matap bench: table2", command)

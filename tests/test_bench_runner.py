@@ -177,3 +177,31 @@ def test_redo_recomputes_only_the_named_methods(instances, tmp_path, monkeypatch
         left = r.run([j for j in jobs if j.method == "lpt"], insts)
     assert {row["method"] for row in _rows(tmp_path / "results.csv")} == {"lpt"}
     assert plans("fcfs") == [] and len(plans("lpt")) == len(insts) == len(left)
+
+
+def test_redo_with_an_objective_keeps_the_other_objectives_rows_and_logs_both_runs(tmp_path):
+    """``matap bench --objective cmax --redo M`` drops and re-solves M's cmax rows only (M's
+    csum rows and plans stay: that run does not solve them again), the report still shows the
+    stored csum rows, and it names both commands, in order (``commands.txt``)."""
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"name": "mine", "parts": [
+        {"label": "tiny", "generate": {"tickets": 2, "agents": "DR=1,HW=1,WR=1,WS=1", "count": 2,
+                                       "seed": 5},
+         "methods": ["fcfs", "lpt"], "objectives": ["cmax", "csum"]}]}))
+    out = tmp_path / "o"
+    args = ["bench", str(cfg), "--out", str(out), "--instance-cache", str(tmp_path / "cache"),
+            "--no-progress", "--workers", "1"]
+    assert main(args) == 0
+    before = {(r["instance"], r["method"], r["objective"]): r for r in _rows(out / "results.csv")}
+    assert main([*args, "--objective", "cmax", "--redo", "lpt"]) == 0
+    after = {(r["instance"], r["method"], r["objective"]): r for r in _rows(out / "results.csv")}
+    assert after.keys() == before.keys()
+    for k, r in after.items():  # every row but lpt's cmax ones: the very same stored row
+        if k[1:] != ("lpt", "cmax"):
+            assert r == before[k], k
+    assert len(list((out / "plans").glob("*.lpt.csum.json"))) == 2
+    report = (out / "report.md").read_text()
+    assert "### csum" in report and "### cmax" in report  # stored csum rows still shown
+    assert "Produced by (in this order" in report
+    lines = [ln for ln in report.splitlines() if ln.startswith("- `matap bench")]
+    assert len(lines) == 2 and "--redo lpt" in lines[1] and "--redo" not in lines[0]

@@ -75,6 +75,11 @@ def test_pilot_study_summary_torn_row_and_lock(tmp_path: Path, capsys):
 
     assert same(again) == same(rows)
     assert (out / "results.csv").read_text().splitlines(keepends=True)[1] == first
+    # --redo: only the named method's rows of the named objective are solved again
+    assert pilot.main([*args, "--redo", "policy-pilot:cmax"]) == 0
+    assert "pilot: 2 runs" in capsys.readouterr().err
+    again = _rows(out / "results.csv")
+    assert same(again) == same(rows)
     # another run holding the folder: one line naming its pid, exit 2, nothing changed
     code = ("import sys, time; from pathlib import Path; from matap.bench.store import lock_folder;"
             "lock_folder(Path(sys.argv[1])); print('locked', flush=True); time.sleep(600)")
@@ -109,6 +114,7 @@ def test_pilot_study_bad_flags_are_one_line_before_anything_is_written(tmp_path:
              (["--counts", "7:2"], "--counts"), (["--widths", "0"], "--widths"),
              (["--widths", "all,all"], "--widths"), (["--widths", "\u00b2"], "--widths"),
              (["--widths", "02,2"], "--widths"), (["--workers", "0"], "--workers"),
+             (["--redo", "policy"], "--redo"), (["--redo", "pilot:makespan"], "--redo"),
              (["--table1", str(tmp_path / "none.csv")], "--table1"),
              (["--table1", str(bad_t1)], "--table1"), (["--bogus"], "--bogus")]
     for extra, flag in cases:

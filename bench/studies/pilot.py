@@ -13,7 +13,9 @@ after each one. This study measures what that costs and gains on the very instan
 
 Usage: ``python -m matap.bench.studies.pilot [--workers 2] [--counts 20:128,40:64,60:16,80:8,100:2]
 [--widths all,2,4] [--policy-widths 2,4] [--table1 reports/table1/results.csv]
-[--out reports/pilot] [--summary-only]``. ``--widths``: the option ``width`` of each ``pilot``
+[--out reports/pilot] [--summary-only] [--redo policy-pilot:cmax]``. ``--redo``: the stored
+rows of a method (of one objective) are dropped and solved again (after the shipped policy
+changed, its ``policy-pilot`` rows are stale; the other rows resume). ``--widths``: the option ``width`` of each ``pilot``
 run (``all``: every candidate, the main tables; K: only the rule's first K candidates are
 completed, a second table); ``--policy-widths``: the same for ``policy-pilot``
 (:mod:`matap.learned.pilot`: the rollout along the shipped policy's own order), in the second
@@ -207,7 +209,8 @@ def _name(method: str, width: str) -> str:
 
 
 def summary(rows: list[dict], table1_rows: list[dict], label_of: dict[str, str],
-            counts: dict[int, int], runs: list[tuple[str, str]], command: str) -> str:
+            counts: dict[int, int], runs: list[tuple[str, str]], command: str,
+            commands: list[str] | None = None) -> str:
     """The report: per objective and set, mean change against FCFS of the best non-learned
     constructive method, ``ls``, ``policy`` and ``pilot``, the paired margins and the time;
     then the same for each width."""
@@ -235,6 +238,9 @@ def summary(rows: list[dict], table1_rows: list[dict], label_of: dict[str, str],
             cells[(label_of[inst], obj)][m][inst] = 100.0 * (v - f) / f
     labels = list(dict.fromkeys(label_of.values()))
     L = report_header("The pilot method on Table 1's instances", command)
+    if commands and len(commands) > 1:  # rows from several runs (e.g. --redo): every command
+        L[2:7] = ["Produced by (in this order; `results.csv` keeps the latest run of each row):",
+                  "", *[f"- `{c}`" for c in commands]]
     L += ["Mean change against FCFS (insertion reading), % (lower is better), over the instances "
           "of each set where `pilot` ran (the first ones of `reports/table1`'s sets; counts: "
           + ", ".join(f"{n} at {t} tickets" for t, n in sorted(counts.items()))
@@ -308,6 +314,20 @@ class _Parser(argparse.ArgumentParser):
         raise MatapInputError(message)
 
 
+def parse_redo(text: str) -> set[tuple[str, str | None]]:
+    """``--redo``: ``METHOD[:OBJECTIVE],...`` (:func:`matap.bench.store.parse_redo`) of the
+    study's methods, ``pilot`` and ``policy-pilot``; another method is one line naming it."""
+    from matap.bench.store import parse_redo as parse
+    from matap.errors import MatapInputError
+
+    out = parse(text)
+    other = sorted(m for m, _ in out if m not in ("pilot", "policy-pilot"))
+    if other:
+        raise MatapInputError(f"--redo: {other[0]!r} is not a method of this study (pilot, "
+                              f"policy-pilot)")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """The study (module docstring); bad flags raise :class:`~matap.errors.MatapInputError`
     naming the flag, before anything is solved or written."""
@@ -328,8 +348,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="where the preset's instances are generated (default out/instances)")
     ap.add_argument("--summary-only", action="store_true",
                     help="rewrite summary.md from the stored rows, solve nothing")
+    ap.add_argument("--redo", default="",
+                    help="METHOD[:OBJECTIVE],...: drop the stored rows of pilot or policy-pilot "
+                         "(of one objective) and solve them again, e.g. after the shipped "
+                         "policy changed: policy-pilot:cmax")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = ap.parse_args(argv)
+    redo = parse_redo(a.redo)
     try:
         counts = parse_counts(a.counts)
     except ValueError as e:
@@ -347,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--table1: no such file: {a.table1}")
     t1 = read_table1(a.table1)
     from matap.bench.header import study_command
-    from matap.bench.store import ResultStore
+    from matap.bench.store import ResultStore, redo_matches
 
     files = instances(counts, a.instance_cache)
     label_of = {p.stem: lab for lab, p in files}
@@ -355,13 +380,16 @@ def main(argv: list[str] | None = None) -> int:
                             [x for x in (argv if argv is not None else sys.argv[1:])
                              if x != "--summary-only"])
     with ResultStore(a.out, FIELDS, ("instance", "objective", "method", "width"),
-                     valid=_valid) as store:
+                     valid=_valid, drop=lambda r: redo_matches(redo, r)) as store:
         if not a.summary_only:
             t0 = time.perf_counter()
             n = run(store, [(str(p), o, m, w) for m, w in runs for _, p in files
                             for o in OBJECTIVES], a.workers, not a.no_progress)
             print(f"pilot: {n} runs in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-        text = summary(list(store.rows.values()), t1, label_of, counts, runs, command)
+        from matap.bench.header import command_log
+
+        text = summary(list(store.rows.values()), t1, label_of, counts, runs, command,
+                       command_log(a.out, command, "summary.md"))
     (a.out / "summary.md").write_text(text)
     print(text)
     return 0
