@@ -163,6 +163,7 @@ class TrainConfig:
     teacher_workers: int = 1  # processes computing teacher data (same entries for any number)
     regret_temp: float = 0.5  # regret-nd: temperature of the soft targets (points of percent)
     regret_loss: str = "soft"  # regret-nd: soft (cross-entropy) or expected (expected regret)
+    mix_teacher: list = field(default_factory=list)  # run folders whose teacher data joins
 
 
 # ---------------------------------------------------------------------------------- teachers
@@ -692,6 +693,48 @@ def make_instances(seeds, tickets, agents, profile: str = "paper") -> list[Insta
             for s in seeds for t, a in [shape_of(tickets, agents, int(s))]]
 
 
+#: what a run whose teacher data another run mixes in must share with it
+MIX_KEYS = ("objective", "teacher", "nondelay", "follow")
+
+
+def mixed_entries(cfg: TrainConfig, log=lambda m: None) -> list[dict]:
+    """The teacher entries of the run folders ``cfg.mix_teacher`` (``--mix-teacher``), each
+    carrying its instance (``inst``, from that run's own curriculum and profile) and the
+    folder's index (``mix``); a folder's entries are those of its own ``--instances`` seeds.
+    Raises :class:`MatapInputError` for a folder without a finished teacher cache or one whose
+    run differs from this one in :data:`MIX_KEYS`."""
+    from matap.errors import MatapInputError
+
+    if cfg.mix_teacher and (cfg.keep_sets or cfg.improve_passes):
+        raise MatapInputError("--mix-teacher: takes neither --keep-sets nor --improve-passes")
+    out: list[dict] = []
+    for k, run in enumerate(cfg.mix_teacher):
+        d = Path(run)
+        try:
+            other = json.loads((d / "config.json").read_text())
+        except (OSError, ValueError) as e:
+            raise MatapInputError(f"--mix-teacher: {run!r} has no readable config.json "
+                                  f"({e.__class__.__name__})") from None
+        for key in MIX_KEYS:
+            if other.get(key) != getattr(cfg, key):
+                raise MatapInputError(f"--mix-teacher: {run!r} was a run with {key} "
+                                      f"{other.get(key)!r}, this one has {getattr(cfg, key)!r}")
+        done = _by_seed(d / "teacher.jsonl")
+        seeds = [TRAIN_SEED0 + i for i in range(int(other["instances"]))]
+        missing = [s for s in seeds if s not in done]
+        if missing:
+            raise MatapInputError(f"--mix-teacher: {run!r} lacks the teacher entries of "
+                                  f"{len(missing)} of its {len(seeds)} seeds (finish that run "
+                                  f"first)")
+        tickets = other["tickets"]
+        agents = other["agents"]
+        for s in seeds:
+            inst = make_instances([s], tickets, agents, other.get("profile", "paper"))[0]
+            out.append(dict(done[s], inst=inst, mix=k))
+        log(f"mixed in {len(seeds)} teacher entries of {run}")
+    return out
+
+
 def shapes(tickets, agents) -> list[tuple[int, dict]]:
     """Every (tickets, agents) of a curriculum, the first one first."""
     ts = list(tickets) if isinstance(tickets, (list, tuple)) else [tickets]
@@ -1098,6 +1141,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         ichg = 100 * np.mean([d["value"] / d["fcfs"] - 1 for d in data])
         log(f"improved: {sum(d['improved'] > 0 for d in data)} of {len(data)} entries; mean "
             f"change vs FCFS {ichg:.2f}%")
+    data = data + mixed_entries(cfg, log)
     inst_cache: dict[int, Instance] = {}
 
     def inst_of(seed: int) -> Instance:
@@ -1138,7 +1182,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
     if new_log:
         wr.writerow(["step", "phase", "loss", "task_acc", "lr", "val_change_pct", "time_s"])
     t_start = time.perf_counter() - state["time_s"]
-    n_steps = int(math.ceil(cfg.epochs * cfg.instances / cfg.batch))
+    n_steps = int(math.ceil(cfg.epochs * len(data) / cfg.batch))
 
     def validate_and_save(phase: str, loss: float, acc: float, force_val: bool = False) -> None:
         state["time_s"] = time.perf_counter() - t_start
@@ -1160,7 +1204,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         if val is not None or phase == "self" or state["step"] % cfg.ckpt_every == 0:
             save_checkpoint(ckpt, model, cfg, state, opt, sched, command)
 
-    regret_of: dict[int, np.ndarray] = {}
+    regret_of: dict[tuple[int, int], np.ndarray] = {}
 
     def step_on(batch_d: list[dict], phase: str) -> tuple[float, float]:
         insts = [inst_of(d["seed"]) if "inst" not in d else d["inst"] for d in batch_d]
@@ -1172,10 +1216,11 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
         regret = None
         if cfg.teacher == "regret-nd":  # each entry's matrix built once per run
             for inst, d in zip(insts, batch_d, strict=True):
-                if d["seed"] not in regret_of:
-                    regret_of[d["seed"]] = regret_matrix(inst.n_tasks, d["order"],
-                                                         d["order_value"], d["pairs"], d["vals"])
-            regret = [regret_of[d["seed"]] for d in batch_d]
+                key = (d.get("mix", -1), d["seed"])
+                if key not in regret_of:
+                    regret_of[key] = regret_matrix(inst.n_tasks, d["order"], d["order_value"],
+                                                   d["pairs"], d["vals"])
+            regret = [regret_of[(d.get("mix", -1), d["seed"])] for d in batch_d]
         loss, st = imitation_loss(model, insts, plans, gen, mcfg.reencode, dev,
                                   nondelay=cfg.nondelay, follow=follow, focus=focus,
                                   focus_p=cfg.focus, focus_weight=cfg.focus_weight, keep=keep,

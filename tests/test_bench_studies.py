@@ -343,6 +343,40 @@ def test_eval_policy_compare_on_another_row(tmp_path: Path, capsys):
         assert len(err.splitlines()) == 1 and ("--tickets" in err or "--agents" in err), err
 
 
+def test_eval_policy_small_gaps_are_against_cpsat_on_fresh_small_instances(tmp_path: Path,
+                                                                          capsys):
+    """``--compare --small-gaps N``: N fresh instances of each of 2-6 tickets on 2/2/1/1 (none
+    of them the ``gaps`` preset's), each proven gap of the policy its value over the CP-SAT
+    optimum (here: the same file on both sides, so equal gaps, each >= 0)."""
+    pytest.importorskip("torch")
+    import shutil
+
+    from matap import methods as registry
+    from matap.bench.studies import eval_policy
+    from matap.learned.inference import default_checkpoint
+
+    small = eval_policy.small_instances(1)
+    assert [len(set(i.tickets)) for i in small] == [2, 3, 4, 5, 6]
+    preset = {json.dumps(i.to_dict(), sort_keys=True) for i in eval_policy._gaps_instances()}
+    assert not preset & {json.dumps(i.to_dict(), sort_keys=True) for i in small}
+    shutil.copy(default_checkpoint("cmax", nondelay=True), tmp_path / "cmax-nd.pt")
+    eval_policy.DECODING["nondelay"] = True
+    try:
+        r = eval_policy.compare(str(tmp_path), 1, ["cmax"], small=1)["cmax"]["small_gaps"]
+        v, _ = eval_policy._policy(small, "cmax", None, None)
+    finally:
+        eval_policy.DECODING["nondelay"] = False
+    opt = [registry.solve("cpsat", i, "cmax", time_limit=20.0) for i in small]
+    proven = [(k, o.value) for k, o in enumerate(opt) if str(o.status) == "optimal"]
+    assert r["proven"] == len(proven) and r["n"] == 5
+    want = [100 * (v[k] - o) / o for k, o in proven]
+    assert r["shipped"] == r["candidate"] == pytest.approx(sum(want) / len(want))
+    assert min(want) >= -1e-9 and r["shipped_worst"] == pytest.approx(max(want))
+    assert eval_policy.main(["--small-gaps", "2"]) == 2
+    assert eval_policy.main(["--compare", str(tmp_path), "--small-gaps", "-1"]) == 2
+    assert "--small-gaps" in capsys.readouterr().err
+
+
 def test_rescore_plans_agrees_with_the_committed_reports_and_catches_a_changed_value(
         tmp_path: Path) -> None:
     """Every stored plan of reports/default re-scores to its row; a copy with one value moved

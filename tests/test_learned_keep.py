@@ -317,3 +317,75 @@ def test_regret_flags_are_one_line_and_exit_2(tmp_path, capsys) -> None:
         err = capsys.readouterr().err
         assert flag in err and "Traceback" not in err and err.count("\n") == 1, err
     assert not (tmp_path / "r").exists()
+
+
+def _regret_init(tmp_path):
+    from matap.learned.model import PolicyNet, make_config
+    from matap.learned.train import save_checkpoint
+
+    torch.manual_seed(0)
+    model = PolicyNet(make_config("tiny", n_skills=4, features=3, agents="join"))
+    init = tmp_path / "init.pt"
+    save_checkpoint(init, model, TrainConfig(objective="cmax"), {"step": 0}, None, None,
+                    ["test"])
+    return init
+
+
+def _regret_cfg(init, tickets, **kw) -> TrainConfig:
+    base = dict(objective="cmax", model="tiny", tickets=tickets, agents=AG, teacher="regret-nd",
+                instances=2, epochs=1, batch=2, val=1, val_every=1, threads=1, nondelay=True,
+                follow=True, init=str(init), model_overrides={"features": 3, "agents": "join"})
+    return TrainConfig(**{**base, **kw})
+
+
+def test_a_mixed_run_trains_on_the_other_runs_entries_with_their_own_instances(tmp_path):
+    """``--mix-teacher RUN``: RUN's entries join the run's own, each with the instance of
+    RUN's curriculum (4 tickets here, the run's own are 3: the same seeds, other instances,
+    other regret matrices), and the epochs count every entry."""
+    import csv
+
+    from matap.learned.train import mixed_entries
+
+    init = _regret_init(tmp_path)
+    train(_regret_cfg(init, 4), tmp_path / "a", progress=False, log=lambda *_: None)
+    cfg = _regret_cfg(init, 3, mix_teacher=[str(tmp_path / "a")])
+    mixed = mixed_entries(cfg)
+    own_a = [json.loads(x) for x in (tmp_path / "a" / "teacher.jsonl").read_text().splitlines()]
+    assert [d["seed"] for d in mixed] == [d["seed"] for d in own_a]
+    for d, a in zip(mixed, own_a, strict=True):
+        assert d["inst"].to_dict() == _instance(a["seed"], 4).to_dict()
+        assert d["order"] == a["order"] and d["mix"] == 0
+    train(cfg, tmp_path / "b", progress=False, log=lambda *_: None)
+    rows = list(csv.DictReader((tmp_path / "b" / "log.csv").open()))
+    assert int(rows[-1]["step"]) == 2  # ceil(1 epoch x (2 own + 2 mixed) / batch 2)
+    own_b = [json.loads(x) for x in (tmp_path / "b" / "teacher.jsonl").read_text().splitlines()]
+    assert {d["seed"] for d in own_b} == {d["seed"] for d in own_a}
+    for a, b in zip(own_a, own_b, strict=True):
+        assert len(a["order"]) == _instance(a["seed"], 4).n_tasks
+        assert len(b["order"]) == _instance(b["seed"], 3).n_tasks < len(a["order"])
+
+
+def test_mixing_a_different_or_unfinished_run_is_refused(tmp_path, capsys):
+    from matap.cli import main
+    from matap.errors import MatapInputError
+    from matap.learned.train import mixed_entries
+
+    init = _regret_init(tmp_path)
+    train(_regret_cfg(init, 4), tmp_path / "a", progress=False, log=lambda *_: None)
+    with pytest.raises(MatapInputError, match="teacher"):
+        mixed_entries(_regret_cfg(init, 3, teacher="best-nd", mix_teacher=[str(tmp_path / "a")]))
+    lines = (tmp_path / "a" / "teacher.jsonl").read_text().splitlines()
+    (tmp_path / "a" / "teacher.jsonl").write_text(lines[0] + "\n")
+    with pytest.raises(MatapInputError, match="1 of its 2 seeds"):
+        mixed_entries(_regret_cfg(init, 3, mix_teacher=[str(tmp_path / "a")]))
+    base = ["train", "--objective", "cmax", "--model", "tiny", "--tickets", "4", "--agents",
+            "DR=2,HW=2,WR=1,WS=1", "--instances", "2", "--epochs", "1", "--val", "1",
+            "--threads", "1", "--no-progress", "--out", str(tmp_path / "r"), "--nondelay",
+            "--follow", "--init", str(init), "--teacher", "regret-nd"]
+    for extra in (["--mix-teacher", str(tmp_path / "none")],
+                  ["--mix-teacher", str(tmp_path / "a"), "--keep-sets"]):
+        assert main([*base, *extra]) == 2, extra
+        err = capsys.readouterr().err
+        assert "--mix-teacher" in err or "regret-nd" in err, err
+        assert "Traceback" not in err and err.count("\n") == 1, err
+    assert not (tmp_path / "r").exists()

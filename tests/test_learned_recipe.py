@@ -23,8 +23,12 @@ def test_the_shipped_stages_are_train_commands_chained(objective: str, tmp_path)
     plan = recipe.stages(objective)
     names = ["layout1", "layout2", "opt", "settle",
              "layout3" if objective == "csum" else "lookahead"]
+    ships = ["{objective}.pt", None, None, None, "{objective}-nd.pt"]
+    if objective == "cmax":
+        names += ["regret40", "small"]
+        ships = [*ships[:4], None, None, "{objective}-nd.pt"]
     assert [s.name for s in plan] == names
-    assert [s.ships for s in plan] == ["{objective}.pt", None, None, None, "{objective}-nd.pt"]
+    assert [s.ships for s in plan] == ships
     parser = build_parser()
     argvs = [recipe.stage_argv(objective, tmp_path, i, plan, []) for i in range(len(plan))]
     for i, argv in enumerate(argvs):
@@ -51,6 +55,12 @@ def test_the_shipped_stages_are_train_commands_chained(objective: str, tmp_path)
         assert _flag(argvs[4], "--teacher") == "sample-nd" and _flag(argvs[4], "--samples") == "16"
     else:
         assert _flag(argvs[4], "--teacher") == "lookahead-nd"
+        assert _flag(argvs[5], "--init") == str(tmp_path / "5-lookahead" / "best.pt")
+        assert _flag(argvs[6], "--init") == str(tmp_path / "6-regret40" / "last.pt")
+        assert [_flag(a, "--teacher") for a in argvs[5:]] == ["regret-nd", "regret-nd"]
+        assert [_flag(a, "--tickets") for a in argvs[5:]] == ["40", "4,6"]
+        assert plan[6].ship_from == "last"
+    assert all(st.ship_from in ("best", "last") for st in plan)
     (tmp_path / "3-opt").mkdir()
     (tmp_path / "3-opt" / "last.pt").write_bytes(b"")
     assert "--resume" in recipe.stage_argv(objective, tmp_path, 2, plan, [])
@@ -58,18 +68,22 @@ def test_the_shipped_stages_are_train_commands_chained(objective: str, tmp_path)
 
 @pytest.mark.parametrize("objective", ["csum", "cmax"])
 def test_the_last_stage_is_the_command_of_the_shipped_nd_file(objective: str) -> None:
-    """Stage 5's flags are those recorded in the shipped ``<objective>-nd.pt`` (its command
-    less the run folder, the init and --no-progress)."""
+    """The flags of the stage that ships ``<objective>-nd.pt`` are those recorded in the shipped
+    file (its command less the run folder, the init, the mixed runs' folders and
+    --no-progress)."""
     from matap.learned.inference import CHECKPOINT_DIR
 
     ck = torch.load(CHECKPOINT_DIR / f"{objective}-nd.pt", map_location="cpu",
                     weights_only=False)
     cmd = list(ck["command"][2:])
-    for flag in ("--out", "--init"):
-        i = cmd.index(flag)
-        del cmd[i : i + 2]
+    for flag in ("--out", "--init", "--mix-teacher"):
+        while flag in cmd:
+            i = cmd.index(flag)
+            del cmd[i : i + 2]
     cmd = [a for a in cmd if a != "--no-progress"]
-    st = recipe.stages(objective)[4]
+    st = next(s for s in recipe.stages(objective) if s.ships == "{objective}-nd.pt")
+    mixed = ck["train_config"].get("mix_teacher", [])
+    assert len(mixed) == len(st.mix_from)
     assert cmd[:2] == ["--objective", objective]
     assert sorted(_pairs(cmd[2:])) == sorted(_pairs(list(st.flags)))
 
@@ -98,8 +112,10 @@ def _tiny_plan(objective: str) -> list[recipe.Stage]:
     return [recipe.Stage("layout1", (*_TINY, "--teacher", "rule"), ships="{objective}.pt"),
             recipe.Stage("layout2", (*_TINY, *_ND, "--teacher", "best-nd"), init=(0, "best")),
             recipe.Stage("opt", (*sample, "--lr", "3e-4"), init=(1, "best")),
-            recipe.Stage("settle", (*sample, "--lr", "1e-4"), init=(2, "last"), teacher_from=2,
-                         ships="{objective}-nd.pt")]
+            recipe.Stage("settle", (*sample, "--lr", "1e-4"), init=(2, "last"), teacher_from=2),
+            recipe.Stage("mix", (*_TINY[:-6], "--tickets", "4", *_TINY[-4:], *_ND, "--teacher",
+                                 "sample-nd", "--samples", "2"), init=(3, "last"),
+                         mix_from=(2,), ships="{objective}-nd.pt", ship_from="last")]
 
 
 def test_a_recipe_runs_every_stage_resumes_and_ships(tmp_path, monkeypatch, capsys) -> None:
@@ -121,13 +137,18 @@ def test_a_recipe_runs_every_stage_resumes_and_ships(tmp_path, monkeypatch, caps
     paper, _ = load_model(ship / "csum.pt")
     nd, ck = load_model(ship / "csum-nd.pt")
     assert paper.cfg.features == 1 and nd.cfg.features == 2 and nd.cfg.agents == "join"
-    assert ck["train_config"]["init"] == str(dirs[2] / "last.pt")
+    assert ck["train_config"]["init"] == str(dirs[3] / "last.pt")
+    assert ck["train_config"]["mix_teacher"] == [str(dirs[2])]
+    assert ck["train_config"]["tickets"] == 4
+    last, _ = load_model(dirs[4] / "last.pt")  # the stage ships its last weights
+    assert all(torch.equal(a, b) for a, b in zip(nd.state_dict().values(),
+                                                 last.state_dict().values(), strict=True))
     assert "optimizer" not in ck
     capsys.readouterr()
     stamps = [(d / "best.pt").stat().st_mtime_ns for d in dirs]
     assert main(argv) == 0  # a rerun: every stage is done, nothing trains again
     err = capsys.readouterr().err
-    assert err.count("done, skipped") == 4
+    assert err.count("done, skipped") == 5
     assert [(d / "best.pt").stat().st_mtime_ns for d in dirs] == stamps
 
 

@@ -28,7 +28,9 @@ for C_max and ``spt-nd`` for C_sum, the best constructive method at 40 tickets) 
 moves the main set to seeds ``EVAL_SEED0 + K + i``: another fresh set (``K`` of 500,000 and
 more is used by nothing else), to confirm on instances a choice was not made on; ``--tickets
 T`` and ``--agents DR=..,HW=..,WR=..,WS=..`` move it to another row of Table 1 (40 tickets on
-8/8/3/2 by default), to check that a candidate chosen at paper size keeps the other rows.
+8/8/3/2 by default), to check that a candidate chosen at paper size keeps the other rows;
+``--small-gaps N`` adds both gaps on N fresh instances of each of 2-6 tickets on 2/2/1/1
+(seeds 3,300,000 + 100 x tickets + i), to check a choice made on the preset's 20 instances.
 
 Usage: ``python -m matap.bench.studies.eval_policy [--n 64] [--n-ls 16] [--n-gen 16]
 [--checkpoint-dir D]``; ``--report-from reports/policy.json`` rewrites the report from stored
@@ -144,13 +146,29 @@ def _ck(checkpoint_dir: str | None, obj: str):
 ND_RULE = {"cmax": "lpt-nd", "csum": "spt-nd"}
 
 
+#: seeds of ``--small-gaps``: ``SMALL_SEED0 + 100 * tickets + i`` (used by nothing else)
+SMALL_SEED0 = 3_300_000
+SMALL_AGENTS = {"DR": 2, "HW": 2, "WR": 1, "WS": 1}
+
+
+def small_instances(n: int) -> list:
+    """``n`` fresh instances of each of 2-6 tickets on 2/2/1/1 agents (the ``gaps`` preset's
+    shapes, other seeds: ``SMALL_SEED0 + 100 * tickets + i``)."""
+    from matap.datacenter import generate
+
+    return [generate(t, agents=dict(SMALL_AGENTS), seed=SMALL_SEED0 + 100 * t + i)
+            for t in (2, 3, 4, 5, 6) for i in range(n)]
+
+
 def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None = None,
-            offset: int = 0, tickets: int = 40, agents: dict | None = None) -> dict:
+            offset: int = 0, tickets: int = 40, agents: dict | None = None,
+            small: int = 0) -> dict:
     """The policy of ``dir_`` against the shipped one, paired, on the main set (seeds
     ``EVAL_SEED0 + offset + i``; ``tickets`` tickets on ``agents``, default 40 on 8/8/3/2),
     each with its paired margin over the objective's ``-nd`` rule; with ``cpsat_time``, also
     both policies' mean gaps to the CP-SAT optimum on the ``gaps`` preset (the instances CP-SAT
-    proves within that limit)."""
+    proves within that limit) and, with ``small`` > 0, on :func:`small_instances` (``small``
+    per size; fresh small instances, so that a choice made on the preset's 20 can be checked)."""
     from matap.bench.studies.table1_compare import _mean_se
 
     agents = dict(DEFAULT if agents is None else agents)
@@ -171,16 +189,18 @@ def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None =
                     "margin_shipped": m_a, "margin_shipped_se": se_a,
                     "margin_candidate": m_b, "margin_candidate_se": se_b}
         print(obj, json.dumps(out[obj]), flush=True)
-    if cpsat_time:
-        small = _gaps_instances()
+    sets = ([("gaps", _gaps_instances())] if cpsat_time else []) + (
+        [("small_gaps", small_instances(small))] if small > 0 else [])
+    for name, insts_s in sets:
         for obj in objectives:
-            opt = _optima(small, obj, cpsat_time)
-            row = {"proven": len(opt), "n": len(small)}
+            opt = _optima(insts_s, obj, cpsat_time or 20.0)
+            row = {"proven": len(opt), "n": len(insts_s)}
             for who, ck in (("shipped", None), ("candidate", _ck(dir_, obj))):
-                v, _ = _policy(small, obj, None, ck)
+                v, _ = _policy(insts_s, obj, None, ck)
                 row[who] = float(np.mean(_gaps(v, opt)))
-            out[obj]["gaps"] = row
-            print("gaps", obj, json.dumps(row), flush=True)
+                row[f"{who}_worst"] = float(max(_gaps(v, opt), default=0.0))
+            out[obj][name] = row
+            print(name.replace("_", "-"), obj, json.dumps(row), flush=True)
     return out
 
 
@@ -236,6 +256,10 @@ def main(argv: list[str] | None = None) -> int:
                          "<objective>-nd.pt where present) with the shipped checkpoints")
     ap.add_argument("--offset", type=int, default=0,
                     help="with --compare: the main set's seeds start at 5,000,000 + OFFSET")
+    ap.add_argument("--small-gaps", type=int, default=0, metavar="N",
+                    help="with --compare: also both policies' mean gaps to the CP-SAT optimum on "
+                         "N fresh instances of each of 2-6 tickets on 2/2/1/1 agents (seeds "
+                         "3,300,000 + 100 x tickets + i; --cpsat-time each)")
     ap.add_argument("--tickets", type=int, default=None,
                     help="with --compare: tickets per instance of the main set (default 40)")
     ap.add_argument("--agents", default=None, metavar="DR=8,HW=8,WR=3,WS=2",
@@ -260,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     DECODING["nondelay"] = args.decoding == "nondelay"
     objectives = args.objectives.split(",")
     for flag, val in (("--offset", args.offset), ("--tickets", args.tickets),
-                      ("--agents", args.agents)):
+                      ("--agents", args.agents), ("--small-gaps", args.small_gaps)):
         if val and not args.compare:
             print(f"{flag}: only with --compare", file=sys.stderr)
             return 2
@@ -276,9 +300,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.tickets is not None and args.tickets < 1:
             print(f"--tickets: must be >= 1, got {args.tickets}", file=sys.stderr)
             return 2
+        if args.small_gaps < 0:
+            print(f"--small-gaps: must be >= 0, got {args.small_gaps}", file=sys.stderr)
+            return 2
         res = compare(args.compare, args.n, objectives,
                       None if args.no_gaps else args.cpsat_time, args.offset,
-                      args.tickets or 40, agents)
+                      args.tickets or 40, agents, args.small_gaps)
         if args.out != str(REPORT):  # the comparison goes to stdout; JSON only where asked
             Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
         return 0

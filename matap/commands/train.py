@@ -90,6 +90,10 @@ def add_arguments(p) -> None:
     p.add_argument("--regret-temp", type=float, default=0.5,
                    help="regret-nd: temperature of the soft targets softmax(-regret / T), the "
                         "regret in points of percent of the plan's value (default 0.5)")
+    p.add_argument("--mix-teacher", action="append", default=[], metavar="RUN",
+                   help="also train on the teacher data of the finished run folder RUN (its "
+                        "instances from its own --tickets/--agents/--profile; same --objective, "
+                        "--teacher, --nondelay and --follow); may be given more than once")
     p.add_argument("--regret-loss", default="soft",
                    help="regret-nd: soft (cross-entropy against the soft targets, default) or "
                         "expected (the expected regret of the step's task distribution)")
@@ -205,6 +209,7 @@ def run(args) -> int:
     from matap.commands._dcflags import parse_agents
     from matap.errors import MatapInputError
     from matap.mdp import check_objective
+    from pathlib import Path
 
     check_objective(args.objective)
     if args.teacher not in TEACHERS:
@@ -251,6 +256,12 @@ def run(args) -> int:
     if args.teacher == "regret-nd" and (args.improve_passes or args.keep_sets):
         raise MatapInputError("--teacher regret-nd: takes neither --improve-passes nor "
                               "--keep-sets (its regrets are those of the policy's own order)")
+    for m in args.mix_teacher:
+        if not (Path(m) / "config.json").is_file() or not (Path(m) / "teacher.jsonl").is_file():
+            raise MatapInputError(f"--mix-teacher: {m!r} is not a run folder with teacher data "
+                                  f"(config.json and teacher.jsonl)")
+    if args.mix_teacher and (args.improve_passes or args.keep_sets):
+        raise MatapInputError("--mix-teacher: takes neither --improve-passes nor --keep-sets")
     if not 0.0 <= args.focus <= 1.0:
         raise MatapInputError(f"--focus: must be in [0, 1], got {args.focus}")
     seed_arg("--seed", args.seed)
@@ -347,7 +358,7 @@ def run(args) -> int:
         pg_instances=args.pg_instances, pg_samples=args.pg_samples, pg_windows=args.pg_windows,
         keep_sets=args.keep_sets, improve_passes=args.improve_passes,
         teacher_workers=args.teacher_workers, regret_temp=args.regret_temp,
-        regret_loss=args.regret_loss,
+        regret_loss=args.regret_loss, mix_teacher=[str(m) for m in args.mix_teacher],
     )
     command = getattr(args, "stage_command", None) or (
         ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py"))
