@@ -15,11 +15,11 @@ Usage: ``python -m matap.bench.studies.pilot [--workers 2] [--counts 20:128,40:6
 [--widths all,2,4] [--policy-widths 2,4] [--table1 reports/table1/results.csv]
 [--out reports/pilot] [--summary-only] [--redo policy-pilot:cmax]``. ``--redo``: the stored
 rows of a method (of one objective) are dropped and solved again (after the shipped policy
-changed, its ``policy-pilot`` rows are stale; the other rows resume). ``--widths``: the option ``width`` of each ``pilot``
-run (``all``: every candidate, the main tables; K: only the rule's first K candidates are
-completed, a second table); ``--policy-widths``: the same for ``policy-pilot``
-(:mod:`matap.learned.pilot`: the rollout along the shipped policy's own order), in the second
-table.
+changed, its ``policy-pilot`` rows are stale; the other rows resume). ``--widths``: the
+option ``width`` of each ``pilot`` run (``all``: every candidate, the main tables; K: only
+the rule's first K candidates are completed, a second table); ``--policy-widths``: the same
+for ``policy-pilot`` (:mod:`matap.learned.pilot`: the rollout along the shipped policy's own
+order), in the second table.
 Resumable: ``OUT/results.csv`` is a :class:`~matap.bench.store.ResultStore` (each finished
 row committed, a torn one dropped and solved again, the folder locked while a run holds it);
 the method is deterministic, so a rerun writes the same values. The 200-ticket

@@ -205,11 +205,12 @@ def run(args) -> int:
 
     if getattr(args, "recipe", None) is not None:
         return _run_recipe(args)
+    from pathlib import Path
+
     from matap.commands._common import nonneg_int, positive_float, seed_arg, tickets_arg
     from matap.commands._dcflags import parse_agents
     from matap.errors import MatapInputError
     from matap.mdp import check_objective
-    from pathlib import Path
 
     check_objective(args.objective)
     if args.teacher not in TEACHERS:
