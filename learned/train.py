@@ -1,7 +1,8 @@
 """Training: imitation of teacher solutions (BQ samples), then self-improvement.
 
 Phase 1, imitation. Training instances are drawn from :mod:`matap.datacenter` with seeds
-``TRAIN_SEED0 + i`` and solved by a *teacher*:
+``TRAIN_SEED0 + K + i`` (``K``: ``--instance-offset``, 0 by default; another ``K`` gives
+instances no run with the default has seen) and solved by a *teacher*:
 
 * ``rule``: the paper's rule (SPT for C_sum, LPT for C_max);
 * ``rules``: the best of FCFS/SPT/LPT;
@@ -164,6 +165,7 @@ class TrainConfig:
     regret_temp: float = 0.5  # regret-nd: temperature of the soft targets (points of percent)
     regret_loss: str = "soft"  # regret-nd: soft (cross-entropy) or expected (expected regret)
     mix_teacher: list = field(default_factory=list)  # run folders whose teacher data joins
+    instance_offset: int = 0  # imitation instances: seeds TRAIN_SEED0 + offset + i
 
 
 # ---------------------------------------------------------------------------------- teachers
@@ -693,6 +695,16 @@ def make_instances(seeds, tickets, agents, profile: str = "paper") -> list[Insta
             for s in seeds for t, a in [shape_of(tickets, agents, int(s))]]
 
 
+#: the largest ``--instance-offset`` + ``--instances``: imitation seeds stay below 2,000,000
+#: (self-improvement's)
+MAX_TRAIN_SEEDS = 1_000_000
+
+
+def train_seeds(instances: int, offset: int = 0) -> list[int]:
+    """The seeds of a run's imitation instances: ``TRAIN_SEED0 + offset + i``."""
+    return [TRAIN_SEED0 + offset + i for i in range(instances)]
+
+
 #: what a run whose teacher data another run mixes in must share with it
 MIX_KEYS = ("objective", "teacher", "nondelay", "follow")
 
@@ -720,7 +732,7 @@ def mixed_entries(cfg: TrainConfig, log=lambda m: None) -> list[dict]:
                 raise MatapInputError(f"--mix-teacher: {run!r} was a run with {key} "
                                       f"{other.get(key)!r}, this one has {getattr(cfg, key)!r}")
         done = _by_seed(d / "teacher.jsonl")
-        seeds = [TRAIN_SEED0 + i for i in range(int(other["instances"]))]
+        seeds = train_seeds(int(other["instances"]), int(other.get("instance_offset", 0)))
         missing = [s for s in seeds if s not in done]
         if missing:
             raise MatapInputError(f"--mix-teacher: {run!r} lacks the teacher entries of "
@@ -1108,7 +1120,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
     # ---- teacher data (cached in the run folder, so a resumed run does not recompute it)
     data_path = out / "teacher.jsonl"
     done = _by_seed(data_path)
-    seeds = [TRAIN_SEED0 + i for i in range(cfg.instances)]
+    seeds = train_seeds(cfg.instances, cfg.instance_offset)
     todo = [s for s in seeds if s not in done]
     if todo:
         t0 = time.perf_counter()

@@ -389,3 +389,32 @@ def test_mixing_a_different_or_unfinished_run_is_refused(tmp_path, capsys):
         assert "--mix-teacher" in err or "regret-nd" in err, err
         assert "Traceback" not in err and err.count("\n") == 1, err
     assert not (tmp_path / "r").exists()
+
+
+def test_an_instance_offset_moves_the_runs_instances_and_is_checked(tmp_path, capsys):
+    """``--instance-offset K``: the entries are those of seeds 1,000,000 + K + i (each the
+    instance of its seed), a run mixing that folder in gets the same instances; K + --instances
+    over 1,000,000, or K < 0, is one line, exit 2."""
+    from matap.cli import main
+    from matap.learned.train import TRAIN_SEED0, mixed_entries
+
+    init = _regret_init(tmp_path)
+    train(_regret_cfg(init, 4, instance_offset=500), tmp_path / "a", progress=False,
+          log=lambda *_: None)
+    own = [json.loads(x) for x in (tmp_path / "a" / "teacher.jsonl").read_text().splitlines()]
+    assert [d["seed"] for d in own] == [TRAIN_SEED0 + 500, TRAIN_SEED0 + 501]
+    for d in own:
+        assert len(d["order"]) == _instance(d["seed"], 4).n_tasks
+    mixed = mixed_entries(_regret_cfg(init, 3, mix_teacher=[str(tmp_path / "a")]))
+    assert [d["seed"] for d in mixed] == [d["seed"] for d in own]
+    assert [d["inst"].to_dict() for d in mixed] == [_instance(d["seed"], 4).to_dict()
+                                                     for d in own]
+    base = ["train", "--objective", "cmax", "--model", "tiny", "--tickets", "4", "--agents",
+            "DR=2,HW=2,WR=1,WS=1", "--instances", "2", "--epochs", "1", "--val", "1",
+            "--threads", "1", "--no-progress", "--out", str(tmp_path / "r")]
+    for k in ("999999", "-1"):
+        assert main([*base, "--instance-offset", k]) == 2
+        err = capsys.readouterr().err
+        assert "--instance-offset" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "r").exists()
+

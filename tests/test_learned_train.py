@@ -149,6 +149,10 @@ def test_train_cli_runs_and_rejects_bad_flags(tmp_path, capsys) -> None:
     from matap.learned.train import REGRET_LOSSES
 
     assert CLI_LOSSES == REGRET_LOSSES
+    from matap.commands.train import MAX_TRAIN_SEEDS as CLI_MAX
+    from matap.learned.train import MAX_TRAIN_SEEDS
+
+    assert CLI_MAX == MAX_TRAIN_SEEDS
     for flag, value in (("--teacher", "oracle"), ("--model", "huge"), ("--batch", "0"),
                         ("--features", "5"), ("--focus", "0.5"), ("--lookahead-width", "-1"),
                         ("--focus-weight", "3")):

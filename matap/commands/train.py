@@ -13,6 +13,8 @@ TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd"
             "lookahead-nd", "regret-nd")
 #: ``matap.learned.train.REGRET_LOSSES`` (likewise; checked in the same test)
 REGRET_LOSSES = ("soft", "expected")
+#: ``matap.learned.train.MAX_TRAIN_SEEDS`` (likewise)
+MAX_TRAIN_SEEDS = 1_000_000
 
 
 def add_arguments(p) -> None:
@@ -57,6 +59,10 @@ def add_arguments(p) -> None:
                         "on the regret of each candidate at each of its steps); default ls)")
     p.add_argument("--teacher-time", type=float, default=0.25, help="seconds of ls per instance")
     p.add_argument("--instances", type=int, default=400, help="imitation instances")
+    p.add_argument("--instance-offset", type=int, default=0, metavar="K",
+                   help="imitation instances' seeds start at 1,000,000 + K (default 0; another K "
+                        "gives fresh instances, e.g. for a second round; K + --instances at "
+                        "most 1,000,000)")
     p.add_argument("--epochs", type=float, default=4.0)
     p.add_argument("--imitation-time", type=float, default=0.0,
                    help="stop the imitation phase after this many seconds (0: no limit)")
@@ -230,6 +236,11 @@ def run(args) -> int:
                               f"got {args.pg_samples}")
     nonneg_int("--pg-steps", args.pg_steps)
     nonneg_int("--instances", args.instances)
+    nonneg_int("--instance-offset", args.instance_offset)
+    if args.instance_offset + args.instances > MAX_TRAIN_SEEDS:
+        raise MatapInputError(f"--instance-offset: {args.instance_offset} + --instances "
+                              f"{args.instances} must be at most {MAX_TRAIN_SEEDS:,} (the seeds "
+                              f"above are self-improvement's)")
     if args.instances == 0 and args.pg_steps == 0 and args.self_rounds == 0:
         raise MatapInputError("--instances: 0 (no imitation) needs --pg-steps or --self-rounds "
                               "(else nothing trains)")
@@ -347,7 +358,8 @@ def run(args) -> int:
     cfg = TrainConfig(
         objective=args.objective, model=args.model, model_overrides=overrides,
         tickets=tickets, agents=agents, profile=args.profile, teacher=args.teacher,
-        teacher_time=args.teacher_time, instances=args.instances, epochs=args.epochs,
+        teacher_time=args.teacher_time, instances=args.instances,
+        instance_offset=args.instance_offset, epochs=args.epochs,
         imitation_time=args.imitation_time, batch=args.batch, lr=args.lr,
         self_rounds=args.self_rounds, self_instances=args.self_instances, samples=args.samples,
         polish_time=args.polish_time, temperature=args.temperature,
