@@ -162,13 +162,14 @@ def small_instances(n: int) -> list:
 
 def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None = None,
             offset: int = 0, tickets: int = 40, agents: dict | None = None,
-            small: int = 0) -> dict:
+            small: int = 0, small_time: float = 20.0) -> dict:
     """The policy of ``dir_`` against the shipped one, paired, on the main set (seeds
     ``EVAL_SEED0 + offset + i``; ``tickets`` tickets on ``agents``, default 40 on 8/8/3/2),
     each with its paired margin over the objective's ``-nd`` rule; with ``cpsat_time``, also
     both policies' mean gaps to the CP-SAT optimum on the ``gaps`` preset (the instances CP-SAT
     proves within that limit) and, with ``small`` > 0, on :func:`small_instances` (``small``
-    per size; fresh small instances, so that a choice made on the preset's 20 can be checked)."""
+    per size, CP-SAT ``small_time`` seconds each; fresh small instances, so that a choice made
+    on the preset's 20 can be checked)."""
     from matap.bench.studies.table1_compare import _mean_se
 
     agents = dict(DEFAULT if agents is None else agents)
@@ -189,11 +190,11 @@ def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None =
                     "margin_shipped": m_a, "margin_shipped_se": se_a,
                     "margin_candidate": m_b, "margin_candidate_se": se_b}
         print(obj, json.dumps(out[obj]), flush=True)
-    sets = ([("gaps", _gaps_instances())] if cpsat_time else []) + (
-        [("small_gaps", small_instances(small))] if small > 0 else [])
-    for name, insts_s in sets:
+    sets = ([("gaps", _gaps_instances(), cpsat_time)] if cpsat_time else []) + (
+        [("small_gaps", small_instances(small), small_time)] if small > 0 else [])
+    for name, insts_s, limit in sets:
         for obj in objectives:
-            opt = _optima(insts_s, obj, cpsat_time or 20.0)
+            opt = _optima(insts_s, obj, limit)
             row = {"proven": len(opt), "n": len(insts_s)}
             for who, ck in (("shipped", None), ("candidate", _ck(dir_, obj))):
                 v, _ = _policy(insts_s, obj, None, ck)
@@ -305,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         res = compare(args.compare, args.n, objectives,
                       None if args.no_gaps else args.cpsat_time, args.offset,
-                      args.tickets or 40, agents, args.small_gaps)
+                      args.tickets or 40, agents, args.small_gaps, args.cpsat_time)
         if args.out != str(REPORT):  # the comparison goes to stdout; JSON only where asked
             Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
         return 0

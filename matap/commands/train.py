@@ -295,8 +295,6 @@ def run(args) -> int:
 
     profile_params(args.profile)  # unknown profile: one line, exit 2
     agents = agent_list[0] if len(agent_list) == 1 else agent_list
-    from pathlib import Path
-
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise MatapInputError(f"--out: {args.out} is a file (train writes a run folder)")
@@ -384,8 +382,6 @@ def run(args) -> int:
             out.rmdir()  # refused before anything was written (a bad --init): leave no folder
         raise
     if args.ship:
-        from pathlib import Path
-
         from matap.learned.train import export_checkpoint
 
         best = Path(args.out) / "best.pt"
