@@ -104,12 +104,19 @@ def machine_line() -> str:
 
 
 def report_header(title: str, command: str | None = None, *, argv: Sequence[str] | None = None,
-                  note: str = "", machine: str | None = None) -> list[str]:
+                  note: str = "", machine: str | None = None,
+                  commands: Sequence[str] = ()) -> list[str]:
     """The first lines of a markdown report: title, "Produced by" with the command in a code
-    block, the study's ``note`` (how its rows came, e.g. from several sittings) when given, the
+    block (or, where ``commands`` (:func:`command_log`) holds more than one, every command in
+    order), the study's ``note`` (how its rows came, e.g. from several sittings) when given, the
     machine line (``machine``: one stored when the figures were measured; default: now)."""
     cmd = command if command is not None else command_line(argv)
-    return [f"# {title}", "", "Produced by:", "", "```", cmd, "```", "",
+    if len(commands) > 1:  # rows from several runs (e.g. --objective O --redo M)
+        produced = ["Produced by (in this order; `results.csv` keeps the latest run of each "
+                    "row):", "", *[f"- `{c}`" for c in commands]]
+    else:
+        produced = ["Produced by:", "", "```", cmd, "```"]
+    return [f"# {title}", "", *produced, "",
             *([note, ""] if note else []), machine or machine_line(), ""]
 
 

@@ -143,11 +143,7 @@ def write_report(out: Path, blocks: list[Block], *, title: str, command: str,
     from .header import command_log, report_header
 
     out = Path(out)
-    cmds = command_log(out, command)
-    lines = report_header(title, command)
-    if len(cmds) > 1:  # rows from several runs (e.g. --objective O --redo M): every command
-        lines[2:7] = ["Produced by (in this order; `results.csv` keeps the latest run of each "
-                      "row):", "", *[f"- `{c}`" for c in cmds]]
+    lines = report_header(title, command, commands=command_log(out, command))
     lines += list(notes)
     if notes:
         lines.append("")

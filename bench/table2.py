@@ -546,11 +546,7 @@ def write_report(out: Path, sets: dict[str, dict[str, Path]], rows: list[dict[st
     n_inst = {label: len(files) for label, files in sets.items()}
     from .header import command_log, report_header
 
-    cmds = command_log(out, command)
-    lines = report_header("matap bench: table2", command)
-    if len(cmds) > 1:  # rows from several runs (e.g. --objective O --redo M): every command
-        lines[2:7] = ["Produced by (in this order; `results.csv` keeps the latest run of each "
-                      "row):", "", *[f"- `{c}`" for c in cmds]]
+    lines = report_header("matap bench: table2", command, commands=command_log(out, command))
     counts = ", ".join(f"{k}: {v}" for k, v in n_inst.items())
     lines += [
         "The paper's Table 2 (section 5.4): mean regret of executing a plan under uncertainty, "

@@ -74,8 +74,8 @@ class Stage:
 
 
 def stages(objective: str) -> list[Stage]:
-    """The five stages of the shipped recipe for ``objective`` (the flags of the model card's
-    commands)."""
+    """The stages of the shipped recipe for ``objective``, five for C_sum and seven for C_max
+    (the flags of the model card's commands)."""
     s1 = Stage("layout1", ("--profile", "spec", "--teacher", "ls", "--teacher-time", "0.2",
                            "--instances", "300", "--epochs", "23.466", "--batch", "16",
                            "--val", "16", "--val-every", "40", "--threads", "1"),

@@ -738,11 +738,9 @@ def mixed_entries(cfg: TrainConfig, log=lambda m: None) -> list[dict]:
             raise MatapInputError(f"--mix-teacher: {run!r} lacks the teacher entries of "
                                   f"{len(missing)} of its {len(seeds)} seeds (finish that run "
                                   f"first)")
-        tickets = other["tickets"]
-        agents = other["agents"]
-        for s in seeds:
-            inst = make_instances([s], tickets, agents, other.get("profile", "paper"))[0]
-            out.append(dict(done[s], inst=inst, mix=k))
+        insts = make_instances(seeds, other["tickets"], other["agents"],
+                               other.get("profile", "paper"))
+        out += [dict(done[s], inst=inst, mix=k) for s, inst in zip(seeds, insts, strict=True)]
         log(f"mixed in {len(seeds)} teacher entries of {run}")
     return out
 

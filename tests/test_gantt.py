@@ -155,3 +155,9 @@ def test_report_header_command_and_machine():
     h = report_header("T", "matap bench x")
     assert h[:7] == ["# T", "", "Produced by:", "", "```", "matap bench x", "```"]
     assert h[8].startswith("Machine: ")
+    # one logged command: the code block; several (a --redo run): each, in order
+    assert report_header("T", "matap bench x", commands=["matap bench x"])[:7] == h[:7]
+    h2 = report_header("T", "b", commands=["a", "b"], note="N")
+    assert h2[2] == ("Produced by (in this order; `results.csv` keeps the latest run of each "
+                     "row):")
+    assert h2[4:8] == ["- `a`", "- `b`", "", "N"] and h2[9].startswith("Machine: ")

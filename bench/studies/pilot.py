@@ -237,10 +237,8 @@ def summary(rows: list[dict], table1_rows: list[dict], label_of: dict[str, str],
         if f:
             cells[(label_of[inst], obj)][m][inst] = 100.0 * (v - f) / f
     labels = list(dict.fromkeys(label_of.values()))
-    L = report_header("The pilot method on Table 1's instances", command)
-    if commands and len(commands) > 1:  # rows from several runs (e.g. --redo): every command
-        L[2:7] = ["Produced by (in this order; `results.csv` keeps the latest run of each row):",
-                  "", *[f"- `{c}`" for c in commands]]
+    L = report_header("The pilot method on Table 1's instances", command,
+                      commands=commands or ())
     L += ["Mean change against FCFS (insertion reading), % (lower is better), over the instances "
           "of each set where `pilot` ran (the first ones of `reports/table1`'s sets; counts: "
           + ", ".join(f"{n} at {t} tickets" for t, n in sorted(counts.items()))
