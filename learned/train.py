@@ -889,6 +889,31 @@ def widen_features(model: PolicyNet, version: int) -> PolicyNet:
     return new
 
 
+def deepen(model: PolicyNet, layers: int, seed: int = 0) -> PolicyNet:
+    """A copy of ``model`` with ``layers`` (>= its own) backbone layers that computes exactly
+    the same outputs: the new layers come after the old ones, their weights drawn with
+    ``seed`` and both ReZero gates 0, so each starts as the identity and fine-tuning
+    (``matap train --init FILE --layers N``) opens it. ``model`` itself when it already has
+    that many layers."""
+    old = model.cfg
+    if layers == old.layers:
+        return model
+    if layers < old.layers:
+        raise ValueError(f"cannot remove layers {old.layers} -> {layers}")
+    cfg = ModelConfig(**{**old.to_dict(), "layers": layers})
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        new = PolicyNet(cfg).to(next(model.parameters()).device)
+    sd = new.state_dict()
+    sd.update({k: v.clone() for k, v in model.state_dict().items()})
+    for i in range(old.layers, layers):
+        sd[f"layers.{i}.alpha1"].zero_()
+        sd[f"layers.{i}.alpha2"].zero_()
+    new.load_state_dict(sd)
+    new.train(model.training)
+    return new
+
+
 def teacher_entries(model: PolicyNet | None, seeds: list[int], cfg: TrainConfig,
                     progress: bool = False):
     """The entries of ``cfg.teacher`` for ``seeds``, one per seed (``model``: the ``--init``
@@ -1097,16 +1122,19 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
             raise MatapInputError(f"--init: {cfg.init!r} was trained for objective "
                                   f"{init_ck['objective']}, this run is {cfg.objective}")
         a, b = init_model.cfg.to_dict(), mcfg.to_dict()
-        if {**a, "features": b["features"], "agents": b["agents"]} != b \
-                or a["features"] > b["features"]:
+        if {**a, "features": b["features"], "agents": b["agents"], "layers": b["layers"]} != b \
+                or a["features"] > b["features"] or a["layers"] > b["layers"]:
             from matap.errors import MatapInputError
 
             raise MatapInputError(f"init: {cfg.init!r} has model configuration "
                                   f"{init_model.cfg.to_dict()}, this run {mcfg.to_dict()}")
-        model.load_state_dict(widen_features(init_model, mcfg.features).state_dict())
+        grown = deepen(widen_features(init_model, mcfg.features), mcfg.layers, cfg.seed)
+        model.load_state_dict(grown.state_dict())
         log(f"initialised from {cfg.init}"
             + (f" (features {a['features']} -> {b['features']}, the new inputs' weights 0)"
-               if a["features"] != b["features"] else ""))
+               if a["features"] != b["features"] else "")
+            + (f" (layers {a['layers']} -> {b['layers']}, the new layers' gates 0)"
+               if a["layers"] != b["layers"] else ""))
     if cfg.teacher in POLICY_TEACHERS and not cfg.init:
         from matap.errors import MatapInputError
 

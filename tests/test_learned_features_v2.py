@@ -21,10 +21,10 @@ from matap import methods as registry  # noqa: E402
 from matap.datacenter import generate  # noqa: E402
 from matap.heuristics._tickets import tickets  # noqa: E402
 from matap.learned.env import CLIP_LOAD, BatchedEnv  # noqa: E402
-from matap.learned.features import feature_layout, n_features, observe  # noqa: E402
+from matap.learned.features import feature_layout, n_features, observe, tt_features  # noqa: E402
 from matap.learned.model import PolicyNet, make_config  # noqa: E402
 from matap.learned.rollout import construct, nondelay_set  # noqa: E402
-from matap.learned.train import widen_features  # noqa: E402
+from matap.learned.train import deepen, widen_features  # noqa: E402
 
 AG = {"DR": 2, "HW": 2, "WR": 1, "WS": 1}
 
@@ -97,6 +97,31 @@ def test_widened_network_builds_the_same_plans(nondelay: bool) -> None:
         assert _seqs(a) == _seqs(b)
     with pytest.raises(ValueError):
         widen_features(wide, 1)
+
+
+def test_deepened_network_builds_the_same_plans_and_its_new_layers_train() -> None:
+    """A network given two more backbone layers (``deepen``: gates 0) builds the same plans,
+    greedy and sampled, and one gradient step moves the new layers' gates."""
+    torch.manual_seed(4)
+    model = PolicyNet(make_config("tiny", n_skills=4)).eval()
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    deep = deepen(model, 3, seed=1)
+    assert deep.cfg.layers == 3 and model.cfg.layers == 1 and len(deep.layers) == 3
+    insts = _instances(12)
+    for greedy in (True, False):
+        a = construct(model, insts, greedy=greedy, nondelay=True, seed=6).plans()
+        b = construct(deep, insts, greedy=greedy, nondelay=True, seed=6).plans()
+        assert _seqs(a) == _seqs(b)
+    env = BatchedEnv(insts[:2], safe=True)
+    obs = observe(env, version=deep.cfg.features)
+    ht, ha = deep.backbone(obs.task_x, obs.agent_x, obs.at_x, tt_features(env), obs.task_mask,
+                           obs.agent_mask, generator=torch.Generator().manual_seed(0))
+    (ht.square().sum() + ha.square().sum()).backward()
+    assert float(deep.layers[2].alpha1.grad.abs()) > 0
+    with pytest.raises(ValueError):
+        deepen(deep, 2)
 
 
 def _instances3(seed: int) -> list:

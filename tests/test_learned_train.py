@@ -117,6 +117,20 @@ def test_train_checkpoint_resume_and_inference(tmp_path) -> None:
         solve_many(insts, "csum", checkpoint=tmp_path / "missing.pt")
 
 
+def test_init_grows_the_layers_and_refuses_to_drop_any(tmp_path) -> None:
+    """``--init`` into a run with more backbone layers starts from the same function (its log
+    says so, the checkpoint has the new depth); one with fewer layers is refused (one line)."""
+    small = train(_cfg(epochs=1), tmp_path / "a", progress=False, log=lambda m: None)
+    logs: list[str] = []
+    deep = train(_cfg(epochs=1, init=str(small), model_overrides={"layers": 3}),
+                 tmp_path / "b", progress=False, log=logs.append)
+    assert any("layers 1 -> 3" in m for m in logs)
+    assert torch.load(deep, weights_only=False)["model_config"]["layers"] == 3
+    with pytest.raises(MatapInputError, match="model configuration"):
+        train(_cfg(epochs=1, init=str(deep), model_overrides={"layers": 2}), tmp_path / "c",
+              progress=False, log=lambda m: None)
+
+
 def _seqs(results) -> list[list[list[int]]]:
     """The task sequence of every agent of every result (exact comparison of plans)."""
     return [[[int(t) for t in q] for q in r.plan.sequences] for r in results]
