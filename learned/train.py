@@ -1391,6 +1391,41 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
     return ckpt
 
 
+def average_checkpoints(base: str | Path, members: list, dst: str | Path,
+                        lam: float = 1.0) -> Path:
+    """Write to ``dst`` the weight average ("model soup") of shippable checkpoints: ``base``
+    plus ``lam`` times (the uniform mean of ``base`` and ``members``, minus ``base``); ``lam``
+    1 is the uniform mean, 0 is ``base`` itself. Every file must have ``base``'s model
+    configuration (same architecture, so the average is a network of it); the result keeps
+    ``base``'s other entries, with ``command`` naming the inputs.
+
+    Raises
+    ------
+    matap.errors.MatapInputError
+        A member has another model configuration or objective than ``base``.
+    """
+    from matap.errors import MatapInputError
+
+    b = torch.load(base, map_location="cpu", weights_only=False)
+    cks = [b] + [torch.load(m, map_location="cpu", weights_only=False) for m in members]
+    for m, ck in zip(members, cks[1:], strict=True):
+        for key in ("model_config", "objective"):
+            if ck.get(key) != b.get(key):
+                raise MatapInputError(f"soup: {str(m)!r} has {key} {ck.get(key)!r}, the base "
+                                      f"{str(base)!r} has {b.get(key)!r}")
+    out = {k: v for k, v in b.items() if k != "state_dict"}
+    sd = {}
+    for k, v in b["state_dict"].items():
+        mean = sum(ck["state_dict"][k].double() for ck in cks) / len(cks)
+        sd[k] = (v.double() + lam * (mean - v.double())).to(v.dtype)
+    out["state_dict"] = sd
+    out["command"] = ["soup", "--base", str(base), "--lam", str(lam), *map(str, members)]
+    dst = Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(out, dst)
+    return dst
+
+
 def export_checkpoint(src: str | Path, dst: str | Path) -> Path:
     """Write the shippable form of checkpoint ``src`` to ``dst``: configuration, weights,
     counters, validation and the command, without optimiser, RNG states or buffers."""

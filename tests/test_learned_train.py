@@ -131,6 +131,36 @@ def test_init_grows_the_layers_and_refuses_to_drop_any(tmp_path) -> None:
               progress=False, log=lambda m: None)
 
 
+def test_average_checkpoints_mean_interpolation_and_mismatch(tmp_path) -> None:
+    """The soup of two runs is their parameters' mean, ``lam`` 0 gives the base back, the
+    result loads and solves, and a member of another architecture is refused."""
+    from matap.learned.train import average_checkpoints
+
+    a = train(_cfg(epochs=1), tmp_path / "a", progress=False, log=lambda m: None)
+    b = train(_cfg(epochs=1, lr=3e-3, seed=5), tmp_path / "b", progress=False,
+              log=lambda m: None)
+    sa, sb = (torch.load(p, weights_only=False)["state_dict"] for p in (a, b))
+    mean = average_checkpoints(a, [b], tmp_path / "soup.pt")
+    sm = torch.load(mean, weights_only=False)["state_dict"]
+    assert any(not torch.equal(sa[k], sb[k]) for k in sa)
+    for k in sa:
+        assert torch.allclose(sm[k], (sa[k] + sb[k]) / 2, atol=1e-6)
+    s0 = torch.load(average_checkpoints(a, [b], tmp_path / "s0.pt", lam=0.0),
+                    weights_only=False)["state_dict"]
+    assert all(torch.equal(s0[k], sa[k]) for k in sa)
+    insts = [generate(3, agents=AG, seed=70 + s) for s in range(2)]
+    for r, inst in zip(solve_many(insts, "csum", checkpoint=mean), insts, strict=True):
+        assert evaluate(inst, r.plan).feasible
+    other = train(_cfg(epochs=1, model_overrides={"layers": 2}), tmp_path / "c",
+                  progress=False, log=lambda m: None)
+    with pytest.raises(MatapInputError, match="model_config"):
+        average_checkpoints(a, [other], tmp_path / "bad.pt")
+    from matap.bench.studies.soup import main as soup_main
+
+    assert soup_main(["--base", str(a), "--out", str(tmp_path / "x.pt"), str(other)]) == 2
+    assert not (tmp_path / "x.pt").exists()
+
+
 def _seqs(results) -> list[list[list[int]]]:
     """The task sequence of every agent of every result (exact comparison of plans)."""
     return [[[int(t) for t in q] for q in r.plan.sequences] for r in results]
