@@ -23,7 +23,9 @@ def add_arguments(p) -> None:
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--model", default="cpu", help="model configuration: cpu, paper, paper-lowedge, "
                    "tiny (default cpu)")
-    p.add_argument("--layers", type=int, default=None)
+    p.add_argument("--layers", type=int, default=None,
+                   help="backbone layers; with --init, more than the checkpoint's deepens it "
+                        "(the new layers start as the identity)")
     p.add_argument("--dim", type=int, default=None)
     p.add_argument("--heads", type=int, default=None)
     p.add_argument("--reencode", type=int, default=None, help="backbone every k steps")
