@@ -1402,16 +1402,17 @@ def average_checkpoints(base: str | Path, members: list, dst: str | Path,
     Raises
     ------
     matap.errors.MatapInputError
-        A member has another model configuration or objective than ``base``.
+        A file cannot be read as a policy checkpoint (:func:`load_model`'s check), or a member
+        has another model configuration or objective than ``base``.
     """
     from matap.errors import MatapInputError
 
-    b = torch.load(base, map_location="cpu", weights_only=False)
-    cks = [b] + [torch.load(m, map_location="cpu", weights_only=False) for m in members]
+    b = load_model(base, name="--base")[1]
+    cks = [b] + [load_model(m, name="member")[1] for m in members]
     for m, ck in zip(members, cks[1:], strict=True):
         for key in ("model_config", "objective"):
             if ck.get(key) != b.get(key):
-                raise MatapInputError(f"soup: {str(m)!r} has {key} {ck.get(key)!r}, the base "
+                raise MatapInputError(f"member {str(m)!r} has {key} {ck.get(key)!r}, the base "
                                       f"{str(base)!r} has {b.get(key)!r}")
     out = {k: v for k, v in b.items() if k != "state_dict"}
     sd = {}

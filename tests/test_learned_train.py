@@ -155,9 +155,12 @@ def test_average_checkpoints_mean_interpolation_and_mismatch(tmp_path) -> None:
                   progress=False, log=lambda m: None)
     with pytest.raises(MatapInputError, match="model_config"):
         average_checkpoints(a, [other], tmp_path / "bad.pt")
+    from matap.bench.studies import run as run_study
     from matap.bench.studies.soup import main as soup_main
 
-    assert soup_main(["--base", str(a), "--out", str(tmp_path / "x.pt"), str(other)]) == 2
+    for member in (other, tmp_path / "missing.pt"):
+        argv = ["--base", str(a), "--out", str(tmp_path / "x.pt"), str(member)]
+        assert run_study(lambda argv=argv: soup_main(argv), "soup") == 2
     assert not (tmp_path / "x.pt").exists()
 
 

@@ -24,16 +24,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="how far from the base towards the mean (default 1: the mean)")
     ap.add_argument("members", nargs="+", help="the other checkpoints averaged")
     args = ap.parse_args(argv)
-    from matap.errors import MatapInputError
     from matap.learned.train import average_checkpoints
 
-    try:
-        print(average_checkpoints(args.base, args.members, args.out, args.lam))
-    except (MatapInputError, OSError) as e:
-        print(f"error: {e}")
-        return 2
+    print(average_checkpoints(args.base, args.members, args.out, args.lam))
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from matap.bench.studies import run as run_study
+
+    raise SystemExit(run_study(main, "soup"))
