@@ -44,6 +44,15 @@ agents' ready times included): (LB_u - M) / scale, clipped to [-CLIP, CLIP] (> 0
 would extend the makespan), and (LB_u - max_v LB_v) / scale over the remaining tasks v, clipped
 to [-CLIP, 0] (0: u's ticket is the critical one); 0 on padding and placed tasks.
 
+Layout version 5 appends how big the instance and its fleet are, which every earlier feature
+hides (times are scaled by the mean duration, loads divided by the agent counts, positions by
+the task count, and softmax attention averages over the agents and tasks, so a 2/2/1/1 fleet
+with 4 tickets and an 8/8/3/2 fleet with 40 tickets can give the same inputs):
+
+* task u (+2): log(1 + the number of tasks not yet placed in the row); log of the smallest
+  number of agents over u's required skills (its bottleneck skill's fleet); 0 on padding;
+* agent a (+1): log of the number of agents of its skill; 0 on padding.
+
 Masks (``task_mask``: remaining real tasks, ``agent_mask``: real agents) come from the env and
 are never computed by the network.
 """
@@ -60,13 +69,15 @@ CLIP = 50.0
 
 
 FEATURE_VERSION = 1  # the default layout; bump when the meaning or order of a feature changes
-FEATURE_VERSIONS = (1, 2, 3, 4)  # the layouts this module builds (module docstring)
+FEATURE_VERSIONS = (1, 2, 3, 4, 5)  # the layouts this module builds (module docstring)
 #: the extra widths of layout 2 (appended after the version-1 features)
 EXTRA_V2 = {"task": 4, "agent": 1, "at": 2}
 #: the extra widths of layout 3 (appended after the version-2 features)
 EXTRA_V3 = {"task": 2, "agent": 1, "at": 0}
 #: the extra widths of layout 4 (appended after the version-3 features)
 EXTRA_V4 = {"task": 2, "agent": 0, "at": 0}
+#: the extra widths of layout 5 (appended after the version-4 features)
+EXTRA_V5 = {"task": 2, "agent": 1, "at": 0}
 
 
 def n_features(S: int, version: int = FEATURE_VERSION) -> dict[str, int]:
@@ -79,9 +90,10 @@ def n_features(S: int, version: int = FEATURE_VERSION) -> dict[str, int]:
     if version >= 3:
         for k, v in EXTRA_V3.items():
             w[k] += v
-    if version >= 4:
-        for k, v in EXTRA_V4.items():
-            w[k] += v
+    for ver, extra in ((4, EXTRA_V4), (5, EXTRA_V5)):
+        if version >= ver:
+            for k, v in extra.items():
+                w[k] += v
     return w
 
 
@@ -188,6 +200,22 @@ def critical_features(env: BatchedEnv, est: torch.Tensor) -> torch.Tensor:
                        dim=2).float()
 
 
+def count_features(env: BatchedEnv) -> tuple[torch.Tensor, torch.Tensor]:
+    """Layout 5's extras (module docstring): (B, T, 2) float32 task features [log(1 + the
+    tasks not yet placed in the row), log(the fewest agents over the task's required skills)]
+    and (B, A, 1) float32 agent features [log(the agents of its skill)]; 0 on padding."""
+    n_ag = env.skill_onehot.sum(dim=1).to(env.dur.dtype)  # (B, S)
+    left = (env.remaining & env.task_real).sum(dim=1).to(env.dur.dtype)  # (B,)
+    fewest = torch.where(env.req, n_ag[:, None, :], torch.inf).min(dim=2).values
+    fewest = torch.where(torch.isfinite(fewest), fewest, 1.0).clamp(min=1.0)
+    real_t = env.task_real
+    tf = torch.stack([torch.where(real_t, torch.log1p(left)[:, None], 0.0),
+                      torch.where(real_t, torch.log(fewest), 0.0)], dim=2)
+    mine = n_ag.gather(1, env.skill.clamp(min=0)).clamp(min=1.0)
+    af = torch.where(env.agent_real, torch.log(mine), 0.0)[..., None]
+    return tf.float(), af.float()
+
+
 def observe(env: BatchedEnv, valid: torch.Tensor | None = None, *, at: bool = True,
             version: int = FEATURE_VERSION) -> Obs:
     """The dynamic features of the current states (``valid``: the env's task mask, computed
@@ -233,6 +261,10 @@ def observe(env: BatchedEnv, valid: torch.Tensor | None = None, *, at: bool = Tr
         agent_x = torch.cat([agent_x, al], dim=2)
     if version >= 4:
         task_x = torch.cat([task_x, critical_features(env, est_f)], dim=2)
+    if version >= 5:
+        tc, ac = count_features(env)
+        task_x = torch.cat([task_x, tc], dim=2)
+        agent_x = torch.cat([agent_x, ac], dim=2)
     if not at:
         return Obs(task_x, agent_x, None, env.remaining.clone(), real_a, valid, env, est,
                    version)

@@ -4,7 +4,9 @@ gives the full features' values, and widening a layout-1 network changes no plan
 (remaining work of the ticket, remaining load per skill): its values equal a direct
 computation from the tasks not yet placed at every step, and widening a layout-2 network
 changes no plan. Layout 4 (where the makespan is heading): equal to the numpy MDP's
-earliest starts and makespan at every step; widening a layout-3 network changes no plan."""
+earliest starts and makespan at every step; widening a layout-3 network changes no plan.
+Layout 5 (instance and fleet size): equal to counts taken from the instance file at every step;
+widening a layout-3 network to it changes no plan."""
 
 from __future__ import annotations
 
@@ -182,7 +184,7 @@ def test_load_features_equal_a_direct_computation_at_every_step() -> None:
 
 
 @pytest.mark.parametrize("nondelay", [False, True])
-@pytest.mark.parametrize(("old", "new", "seed"), [(2, 3, 5), (3, 4, 6)])
+@pytest.mark.parametrize(("old", "new", "seed"), [(2, 3, 5), (3, 4, 6), (3, 5, 7)])
 def test_widened_network_of_layout_2_or_3_builds_the_same_plans(old: int, new: int, seed: int,
                                                                 nondelay: bool) -> None:
     """A layout-2 (layout-3) network (random weights, perturbed so that no input is unused)
@@ -262,3 +264,44 @@ def test_critical_features_equal_a_direct_computation_at_every_step() -> None:
             states[b].step(int(t[b]), [int(a) for a in ag[b].tolist() if a >= 0])
         env.step(t, ag)
     assert seen_crit  # the second column is not constant
+
+
+def _expected5(inst, placed: set[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Layout 5's task and agent extras of ``inst`` after the tasks ``placed``, counted from
+    the instance (an oracle independent of the batched tensors)."""
+    n_of = [int((inst.agent_skill == s).sum()) for s in range(inst.n_skills)]
+    left = inst.n_tasks - len(placed)
+    tf = np.array([[math.log1p(left), math.log(min(n_of[s] for s in inst.task_skills[u]))]
+                   for u in range(inst.n_tasks)]).reshape(inst.n_tasks, 2)
+    af = np.array([[math.log(n_of[int(s)])] for s in inst.agent_skill])
+    return tf, af
+
+
+def test_count_features_equal_the_instance_counts_at_every_step() -> None:
+    """On a padded batch of three fleets and sizes, at every step of a random construction,
+    the layout-5 columns equal :func:`_expected5` on the real tasks and agents and are 0 on
+    padding; the fleets differ, so the agent column is not constant over the batch."""
+    insts = _instances3(8)
+    env = BatchedEnv(insts, repeat=2, safe=True)
+    g = torch.Generator().manual_seed(3)
+    w4, w5 = n_features(env.S, 4), n_features(env.S, 5)
+    assert (w5["task"] - w4["task"], w5["agent"] - w4["agent"], w5["at"]) == (2, 1, w4["at"])
+    placed: list[set[int]] = [set() for _ in range(env.B)]
+    while True:
+        obs = observe(env, at=False, version=5)
+        tx = obs.task_x[:, :, w4["task"]:].double().numpy()
+        ax = obs.agent_x[:, :, w4["agent"]:].double().numpy()
+        for b in range(env.B):
+            inst = insts[b // 2]
+            T, A = inst.n_tasks, inst.n_agents
+            et, ea = _expected5(inst, placed[b])
+            assert np.allclose(tx[b, :T], et, atol=1e-5)
+            assert np.allclose(ax[b, :A], ea, atol=1e-5)
+            assert not tx[b, T:].any() and not ax[b, A:].any()
+        if env.all_done:
+            break
+        t = torch.rand(env.B, env.T, generator=g).masked_fill(~obs.valid, -1.0).argmax(dim=1)
+        for b in torch.nonzero(~env.done).flatten().tolist():
+            placed[b].add(int(t[b]))
+        env.step(t, env.earliest_agents(t))
+    assert len({round(float(v), 5) for v in ax[:, :, 0].flatten()}) > 2

@@ -23,7 +23,7 @@ AGENTS = [{"DR": 2, "HW": 2, "WR": 1, "WS": 1}, {"DR": 3, "HW": 2, "WR": 2, "WS"
 
 @settings(max_examples=12, deadline=None)
 @given(seed=st.integers(0, 10_000), tickets=st.integers(1, 8), ag=st.sampled_from(AGENTS),
-       version=st.sampled_from([2, 3, 4]), objective=st.sampled_from(["cmax", "csum"]))
+       version=st.sampled_from([2, 3, 4, 5]), objective=st.sampled_from(["cmax", "csum"]))
 def test_the_rule_weights_give_the_rules_nondelay_plans(seed, tickets, ag, version, objective):
     insts = [generate(tickets, agents=dict(ag), seed=seed), generate(tickets, agents=dict(ag),
                                                                      seed=seed + 1)]

@@ -158,7 +158,9 @@ def test_pilot_study_ctrl_c_is_left_to_the_parent(tmp_path: Path):
     if not Path("/proc/self/stat").exists():
         pytest.skip("needs Linux /proc")
     out = tmp_path / "p"
-    p = subprocess.Popen([sys.executable, "-m", "matap.bench.studies.pilot", "--counts", "20:3",
+    # 16 runs: after the third row enough are left that the group's SIGINT finds the study
+    # still running however fast the machine (with 6, a fast one could finish first)
+    p = subprocess.Popen([sys.executable, "-m", "matap.bench.studies.pilot", "--counts", "20:8",
                           "--widths", "all", "--policy-widths", "", "--out", str(out),
                           "--instance-cache", str(tmp_path / "cache"), "--workers", "1",
                           "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -187,4 +189,4 @@ def test_pilot_study_ctrl_c_is_left_to_the_parent(tmp_path: Path):
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert p.returncode == 130 and len(lines) == 1 and "interrupted" in lines[0], err
     rows = _rows(out / "results.csv")
-    assert 3 <= len(rows) < 6 and {r["end"] for r in rows} == {"ok"}
+    assert 3 <= len(rows) < 16 and {r["end"] for r in rows} == {"ok"}

@@ -50,6 +50,8 @@ def feature_names(n_skills: int, version: int) -> list[str]:
         names += ["ticket_left", "skill_load"]
     if version >= 4:
         names += ["lb_over_makespan", "lb_to_critical"]
+    if version >= 5:
+        names += ["log_tasks_left", "log_fewest_agents"]
     return names
 
 

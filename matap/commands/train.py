@@ -31,8 +31,9 @@ def add_arguments(p) -> None:
     p.add_argument("--reencode", type=int, default=None, help="backbone every k steps")
     p.add_argument("--features", type=int, default=None,
                    help="feature layout: 1 (default), 2 (adds the rules' priority positions), 3 "
-                        "(2 plus the remaining work of the ticket and per skill) or 4 (3 plus "
-                        "where the makespan is heading: learned/README.md); --init from "
+                        "(2 plus the remaining work of the ticket and per skill), 4 (3 plus "
+                        "where the makespan is heading) or 5 (4 plus the counts of tasks and "
+                        "agents: learned/README.md); --init from "
                         "a narrower checkpoint widens it with zero weights")
     p.add_argument("--nondelay", action="store_true",
                    help="non-delay decoding in training, validation and self-improvement (for "
