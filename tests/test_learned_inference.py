@@ -31,6 +31,28 @@ def test_shipped_checkpoint_loads_and_is_small(objective: str) -> None:
     assert model.cfg.n_skills == 4
 
 
+def test_candidate_checkpoints_load_and_give_feasible_plans() -> None:
+    """Every file of ``learned/candidates`` (weights the model card measures, kept to measure
+    them again) is a small slim checkpoint of the objective its name starts with, saying how
+    it was made, and builds feasible plans whose stated value the evaluator confirms."""
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "learned" / "candidates"
+    files = sorted(folder.glob("*.pt"))
+    assert files
+    insts = [generate(5, seed=41), generate(3, seed=42, agents={"DR": 2, "HW": 2, "WR": 1,
+                                                                "WS": 1})]
+    for f in files:
+        objective = f.name.split("-")[0]
+        ck = torch.load(f, weights_only=False)
+        assert ck["objective"] == objective and "optimizer" not in ck, f.name
+        assert f.stat().st_size < 5 * 2**20 and ck["command"]  # how it was made
+        for inst, r in zip(insts, solve_many(insts, objective, checkpoint=str(f), nondelay=True),
+                           strict=True):
+            sched = evaluate(inst, r.plan)
+            assert sched.feasible and sched.objective(objective) == pytest.approx(r.value)
+
+
 @pytest.mark.parametrize("objective", ["csum", "cmax"])
 def test_nondelay_methods_use_the_nondelay_checkpoint_where_one_is_shipped(objective: str) -> None:
     """``policy`` (and its old name ``policy-nd``) takes ``<objective>-nd.pt`` (trained with
