@@ -83,14 +83,7 @@ EXTRA_V5 = {"task": 2, "agent": 1, "at": 0}
 def n_features(S: int, version: int = FEATURE_VERSION) -> dict[str, int]:
     """Feature widths for S skills in layout ``version``."""
     w = {"agent": S + 2, "task": S + 6, "at": 4, "tt": 3 * S}
-    if version >= 2:
-        w["task"] += EXTRA_V2["task"]
-        w["agent"] += EXTRA_V2["agent"]
-        w["at"] += EXTRA_V2["at"]
-    if version >= 3:
-        for k, v in EXTRA_V3.items():
-            w[k] += v
-    for ver, extra in ((4, EXTRA_V4), (5, EXTRA_V5)):
+    for ver, extra in ((2, EXTRA_V2), (3, EXTRA_V3), (4, EXTRA_V4), (5, EXTRA_V5)):
         if version >= ver:
             for k, v in extra.items():
                 w[k] += v

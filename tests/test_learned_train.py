@@ -502,7 +502,7 @@ def test_learning_curves_evaluates_a_nondelay_start_with_the_mask(tmp_path) -> N
 def test_small_gaps_study_gaps_by_size_and_bad_input(tmp_path, capsys) -> None:
     """The small-gaps study: every gap of a trained checkpoint's plans to the proven optima is
     >= 0 and its mean matches the printed line; the optima are cached (a second call reads
-    the file); ``--n 0`` and a missing checkpoint are one line, exit 2."""
+    the file); ``--n 0``, a missing checkpoint and a damaged cache are one line, exit 2."""
     from matap.bench.studies import run as run_study
     from matap.bench.studies.small_gaps import TICKETS, gaps_by_size
     from matap.bench.studies.small_gaps import main as sg_main
@@ -510,15 +510,19 @@ def test_small_gaps_study_gaps_by_size_and_bad_input(tmp_path, capsys) -> None:
     ck = train(_cfg(epochs=1, objective="cmax"), tmp_path / "a", progress=False,
                log=lambda m: None)
     size, rows = gaps_by_size([str(ck)], "cmax", n=1, cpsat_time=10.0, cache=tmp_path)
-    cache = tmp_path / "small_optima_cmax_1.json"
+    cache = tmp_path / "small_optima_cmax_1_10s.json"
     assert cache.is_file() and len(json.loads(cache.read_text())) == len(size)
     assert set(size.tolist()) <= set(TICKETS) and len(size) >= 3
     (_, gap, _), = rows
     assert (gap >= -1e-6).all()
-    argv = ["--n", "1", "--cache", str(tmp_path), str(ck), str(ck)]
+    argv = ["--n", "1", "--cpsat-time", "10", "--cache", str(tmp_path), str(ck), str(ck)]
     assert run_study(lambda: sg_main(argv), "small_gaps") == 0
     out = capsys.readouterr().out.splitlines()
     assert f"| {gap.mean():5.2f} |" in out[1] and out[2].endswith("| 0 0")
-    for bad in (["--n", "0", str(ck)], ["--cache", str(tmp_path), "--n", "1",
-                                        str(tmp_path / "missing.pt")]):
+    damaged = tmp_path / "damaged"
+    damaged.mkdir()
+    (damaged / "small_optima_cmax_1_10s.json").write_text("{torn")
+    for bad in (["--n", "0", str(ck)], ["--cache", str(tmp_path), "--n", "1", "--cpsat-time",
+                                        "10", str(tmp_path / "missing.pt")],
+                ["--cache", str(damaged), "--n", "1", "--cpsat-time", "10", str(ck)]):
         assert run_study(lambda bad=bad: sg_main(bad), "small_gaps") == 2

@@ -149,6 +149,7 @@ ND_RULE = {"cmax": "lpt-nd", "csum": "spt-nd"}
 #: seeds of ``--small-gaps``: ``SMALL_SEED0 + 100 * tickets + i`` (used by nothing else)
 SMALL_SEED0 = 3_300_000
 SMALL_AGENTS = {"DR": 2, "HW": 2, "WR": 1, "WS": 1}
+SMALL_TICKETS = (2, 3, 4, 5, 6)  # the sizes of ``small_instances``, in their order
 
 
 def small_instances(n: int) -> list:
@@ -157,7 +158,7 @@ def small_instances(n: int) -> list:
     from matap.datacenter import generate
 
     return [generate(t, agents=dict(SMALL_AGENTS), seed=SMALL_SEED0 + 100 * t + i)
-            for t in (2, 3, 4, 5, 6) for i in range(n)]
+            for t in SMALL_TICKETS for i in range(n)]
 
 
 def compare(dir_: str, n: int, objectives: list[str], cpsat_time: float | None = None,

@@ -10,10 +10,10 @@ On ``eval_policy``'s fresh small instances (:func:`matap.bench.studies.eval_poli
 small_instances`: ``--n`` of each of 2-6 tickets on 2/2/1/1, seeds 3,300,000 + 100 x tickets +
 i), prints for each checkpoint (greedy non-delay decoding, the default ``policy``) its mean gap
 to the CP-SAT optimum per ticket count and overall, the instances it solves to the optimum,
-and, against the first checkpoint, on how many instances it is better and worse. The optima are
-cached in ``out/small_optima_<objective>_<n>.json`` (CP-SAT is run once per instance; only
-proven optima are kept; ``--cache DIR`` puts the file elsewhere), so that several calls
-compare on the same instances cheaply. A gap below 0 (a plan better than a proven optimum)
+and, against the first checkpoint, on how many instances it is better and worse. The optima
+are cached in ``out/small_optima_<objective>_<n>_<cpsat_time>s.json`` (CP-SAT is run once per
+instance; only proven optima are kept; ``--cache DIR`` puts the file elsewhere), so that
+several calls compare on the same instances cheaply. A gap below 0 (a plan better than a proven optimum)
 stops the study with an error.
 """
 
@@ -25,23 +25,30 @@ from pathlib import Path
 
 import numpy as np
 
-from matap.bench.studies.eval_policy import ROOT, _optima, small_instances
+from matap.bench.studies.eval_policy import ROOT, SMALL_TICKETS, _optima, small_instances
 
-TICKETS = (2, 3, 4, 5, 6)
+TICKETS = SMALL_TICKETS
 
 
 def optima(objective: str, n: int, cpsat_time: float,
            cache: Path = ROOT / "out") -> tuple[list, dict[int, float]]:
-    """The small instances and {index: proven optimum}, read from (or written to) the file
-    ``small_optima_<objective>_<n>.json`` in ``cache``."""
+    """The small instances and {index: proven optimum}, read from (or written at once to) the
+    file ``small_optima_<objective>_<n>_<cpsat_time>s.json`` in ``cache`` (the limit is in the
+    name: a shorter one may prove fewer instances). A damaged file is one line naming it."""
+    from matap.errors import MatapInputError
+    from matap.jsonio import atomic_write
+
     insts = small_instances(n)
-    path = Path(cache) / f"small_optima_{objective}_{n}.json"
+    path = Path(cache) / f"small_optima_{objective}_{n}_{cpsat_time:g}s.json"
     if path.is_file():
-        opt = {int(k): float(v) for k, v in json.loads(path.read_text()).items()}
+        try:
+            opt = {int(k): float(v) for k, v in json.loads(path.read_text()).items()}
+        except (ValueError, AttributeError):
+            raise MatapInputError(f"{path}: not an optima cache (delete it to recompute)") \
+                from None
     else:
         opt = _optima(insts, objective, cpsat_time)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps({str(k): v for k, v in opt.items()}))
+        atomic_write(path, json.dumps({str(k): v for k, v in opt.items()}).encode())
     return insts, opt
 
 
