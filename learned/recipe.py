@@ -1,7 +1,8 @@
 """The shipped checkpoints' training lineage as one command: ``matap train --recipe shipped``.
 
 The shipped weights were not trained in one run (``learned/checkpoints/MODEL_CARD.md``): per
-objective, five (C_sum) or seven (C_max) ``matap train`` runs, each starting from one before.
+objective, five (C_sum) or twenty (C_max) stages, each a ``matap train`` run starting from
+one before, except one C_max stage that averages the weights of earlier ones.
 
 1. ``layout1``: the paper's action space from scratch (issue 7; profile ``spec``, teacher
    ``ls``): ``<objective>.pt``, the weights of ``policy-paper``.
@@ -25,14 +26,34 @@ objective, five (C_sum) or seven (C_max) ``matap train`` runs, each starting fro
    and 6 tickets, 2/2/1/1 agents), 3 epochs (96 steps) at a low learning rate: it gives the
    small instances back most of what stage 6 cost them and keeps most of its gain at paper
    size (session 21; longer, or with stage 6's data mixed in, the gain goes): its last
-   weights are ``cmax-nd.pt``.
+   weights were ``cmax-nd.pt`` from session 21 to session 24.
+8-16. C_max, the six fine-tunes of stage 7 that the soup averages (session 22, each from stage
+   7's last weights): ``regret60`` (a regret round on fresh instances with 60 tickets in the
+   curriculum, ``cmax_regret_big``) and three small rounds after it (``regret60-small``: stage
+   7's flags; ``-small8``: 8 epochs on the same small data; ``-smallmix``: 6 epochs with
+   ``regret60``'s entries mixed in); ``regret40b`` (stage 6's round on fresh instances,
+   ``cmax_regret3``) with a small round after its best and after its last weights; and
+   ``regret40b-lowlr`` (400 steps of ``regret40b``'s data at lr 1e-4) with a small round.
+17. C_max, ``soup``: the uniform weight average of stage 7 and the six small rounds of stages
+   9, 10, 11, 13, 14 and 16 (session 23's ``soup7``; no training run:
+   :func:`matap.learned.train.average_checkpoints`).
+18. C_max, ``small23``: stage 7's small round on 2 and 3 tickets from the soup (session 24: the
+   40-60-ticket rounds break the smallest instances, which stage 7's 4 and 6 tickets miss).
+19. C_max, ``label200``: stage 7's policy labels 24 instances of 200 tickets (teacher
+   ``sample-nd``, 8 samples); it trains for one second only, its data is what the next
+   stage takes.
+20. C_max, ``tail200``: from stage 18's last weights on stage 19's data, 10 epochs (the
+   40-60-ticket rounds break the 200-ticket row too; session 24): its last weights are
+   ``cmax-nd.pt`` (session 25 on).
 
 Each stage runs in its own folder ``OUT/<n>-<name>`` and is the ``matap train`` command that
 :func:`stage_argv` builds (printed before it runs, recorded in its checkpoints). A finished
 stage leaves ``stage.json`` and is skipped by a rerun; an interrupted one resumes from its
-``last.pt``. Stages 2-6 stop on a time budget (``--imitation-time``), as the shipped runs did,
-so where they stop depends on the CPU: the recipe reproduces the runs, not their bits (stage 7
-stops after its 3 epochs).
+``last.pt``. A soup stage (``Stage.soup``) runs no command: it writes the average of its
+inputs' weights as its ``last.pt``. Most stages stop on a time budget (``--imitation-time``),
+as the shipped runs did, so where they stop depends on the CPU: the recipe reproduces the
+runs, not their bits (the small rounds and stage 15 stop after their epochs). C_max stages
+8-20 add about 1.7 hours on 2 cores (``--teacher-workers 2``) to the first seven.
 
 This module does not import torch.
 """
@@ -71,10 +92,12 @@ class Stage:
     ships: str | None = None
     mix_from: tuple[int, ...] = ()  # stages whose teacher data joins (``--mix-teacher``)
     ship_from: str = "best"  # the checkpoint that ships: "best" or "last"
+    #: a soup stage: the stages whose last weights are averaged with ``init``'s (no training)
+    soup: tuple[int, ...] = ()
 
 
 def stages(objective: str) -> list[Stage]:
-    """The stages of the shipped recipe for ``objective``, five for C_sum and seven for C_max
+    """The stages of the shipped recipe for ``objective``, five for C_sum and twenty for C_max
     (the flags of the model card's commands)."""
     s1 = Stage("layout1", ("--profile", "spec", "--teacher", "ls", "--teacher-time", "0.2",
                            "--instances", "300", "--epochs", "23.466", "--batch", "16",
@@ -109,16 +132,60 @@ def stages(objective: str) -> list[Stage]:
                                 "--instances", "576", "--epochs", "100", "--imitation-time",
                                 "1500", "--lr", "3e-4", *tail),
                    init=(4, "best"))
-        s7 = Stage("small", (*regret, "--tickets", "4,6", "--agents", CURRICULUM_AGENTS.split(
-            ";")[1], "--instances", "512", "--epochs", "3", "--lr", "1e-4", *tail),
-                   init=(5, "last"), ships=nd, ship_from="last")
-        return [s1, s2, s3, s4, s5, s6, s7]
+        small = (*regret, "--tickets", "4,6", "--agents", CURRICULUM_AGENTS.split(";")[1],
+                 "--instances", "512", "--epochs", "3", "--lr", "1e-4", *tail)
+        s7 = Stage("small", small, init=(5, "last"))
+        return [s1, s2, s3, s4, s5, s6, s7, *_cmax_soup_stages(regret, small, tail, nd)]
     s5 = Stage("layout3", (*v3, "--teacher", "sample-nd", "--samples", "16", "--temperature",
                            "0.3", "--tickets", "40,40,40,4,6", "--agents", CURRICULUM_AGENTS,
                            "--instances", "512", "--epochs", "40", "--imitation-time", "900",
                            "--lr", "3e-4", *_TAIL),
                init=(3, "best"), ships=nd)
     return [s1, s2, s3, s4, s5]
+
+
+def _set(flags: tuple[str, ...], **values: str) -> tuple[str, ...]:
+    """``flags`` with the value of each ``--name`` in ``values`` replaced (``_`` for ``-``)."""
+    out = list(flags)
+    for key, v in values.items():
+        out[out.index("--" + key.replace("_", "-")) + 1] = v
+    return tuple(out)
+
+
+def _cmax_soup_stages(regret: list[str], small: tuple[str, ...], tail: list[str],
+                      nd: str) -> list[Stage]:
+    """C_max stages 8-20 (sessions 22-24; module docstring): the soup's six members, the soup,
+    and the rounds at the two size tails after it. Stage 7 (index 6) is where they start."""
+    big = (*regret, "--tickets", "40,40,40,60", "--agents", REGRET_AGENTS, "--instances", "288",
+           "--instance-offset", "10000", "--epochs", "100", "--imitation-time", "1500", "--lr",
+           "3e-4", *tail)
+    r40 = (*regret, "--tickets", "40", "--agents", REGRET_AGENTS, "--instances", "576",
+           "--instance-offset", "20000")
+    low = (*r40, "--epochs", "11.12", "--lr", "1e-4", *tail)
+    r40 = (*r40, "--epochs", "100", "--imitation-time", "1200", "--lr", "3e-4", *tail)
+    label = ("--features", "3", *_ND[2:], "--teacher", "sample-nd", "--samples", "8",
+             "--temperature", "0.3", "--tickets", "200", "--agents",
+             CURRICULUM_AGENTS.split(";")[0], "--instances", "24", "--instance-offset", "50000",
+             "--epochs", "10", "--imitation-time", "1", "--lr", "1e-4", "--batch", "8", "--val",
+             "4", "--val-every", "1000", "--threads", "1")
+    return [
+        Stage("regret60", big, init=(6, "last")),                                   # 8
+        Stage("regret60-small", small, init=(7, "last")),                           # 9
+        Stage("regret60-small8", _set(small, epochs="8"), init=(7, "last"),         # 10
+              teacher_from=8),
+        Stage("regret60-smallmix", _set(small, epochs="6"), init=(7, "last"),       # 11
+              teacher_from=8, mix_from=(7,)),
+        Stage("regret40b", r40, init=(6, "last")),                                  # 12
+        Stage("regret40b-best-small", small, init=(11, "best")),                    # 13
+        Stage("regret40b-last-small", small, init=(11, "last")),                    # 14
+        Stage("regret40b-lowlr", low, init=(6, "last"), teacher_from=11),           # 15
+        Stage("regret40b-lowlr-small", small, init=(14, "last")),                   # 16
+        Stage("soup", (), init=(6, "last"), soup=(8, 9, 10, 12, 13, 15)),           # 17
+        Stage("small23", _set(small, tickets="2,3"), init=(16, "last")),            # 18
+        Stage("label200", label, init=(6, "last")),                                 # 19
+        Stage("tail200", _set(label, imitation_time="600", threads="2"),            # 20
+              init=(17, "last"), teacher_from=18, ships=nd, ship_from="last"),
+    ]
 
 
 def stage_dir(out: Path, i: int, stage: Stage) -> Path:
@@ -131,6 +198,8 @@ def stage_argv(objective: str, out: Path, i: int, plan: list[Stage],
     ``--no-progress``, ``--teacher-workers`` passed through; ``--resume`` where the stage has
     a ``last.pt``)."""
     st = plan[i]
+    if st.soup:
+        raise ValueError(f"stage {i + 1} ({st.name}) is a soup, not a train command")
     d = stage_dir(out, i, st)
     argv = ["train", "--objective", objective, "--out", str(d), *st.flags]
     if st.init is not None:
@@ -141,6 +210,14 @@ def stage_argv(objective: str, out: Path, i: int, plan: list[Stage],
     if (d / "last.pt").exists():
         argv.append("--resume")
     return argv + list(extra)
+
+
+def soup_inputs(out: Path, i: int, plan: list[Stage]) -> tuple[Path, list[Path]]:
+    """The base checkpoint and the member checkpoints that soup stage ``i`` averages."""
+    st = plan[i]
+    j, which = st.init
+    return (stage_dir(out, j, plan[j]) / f"{which}.pt",
+            [stage_dir(out, k, plan[k]) / "last.pt" for k in st.soup])
 
 
 def run(objective: str, out: str | Path, *, run_stage, extra: list[str] | None = None,
@@ -166,11 +243,20 @@ def run(objective: str, out: str | Path, *, run_stage, extra: list[str] | None =
                 src = stage_dir(out, st.teacher_from, plan[st.teacher_from]) / "teacher.jsonl"
                 d.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(src, d / "teacher.jsonl")
-            argv = stage_argv(objective, out, i, plan, extra or [])
-            log(f"stage {i + 1} ({st.name}): matap " + " ".join(argv))
-            run_stage(argv)
-            marker.write_text(json.dumps({"stage": st.name, "command": ["matap", *argv]},
-                                         indent=1) + "\n")
+            if st.soup:
+                from .train import average_checkpoints
+
+                base, members = soup_inputs(out, i, plan)
+                log(f"stage {i + 1} ({st.name}): the average of {base} and "
+                    + ", ".join(map(str, members)))
+                done = {"stage": st.name, "soup": [str(base), *map(str, members)]}
+                average_checkpoints(base, members, d / "last.pt")
+            else:
+                argv = stage_argv(objective, out, i, plan, extra or [])
+                log(f"stage {i + 1} ({st.name}): matap " + " ".join(argv))
+                run_stage(argv)
+                done = {"stage": st.name, "command": ["matap", *argv]}
+            marker.write_text(json.dumps(done, indent=1) + "\n")
         b = d / "best.pt"
         best.append(b if b.exists() else d / "last.pt")
     if ship is not None:

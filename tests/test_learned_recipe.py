@@ -25,13 +25,21 @@ def test_the_shipped_stages_are_train_commands_chained(objective: str, tmp_path)
              "layout3" if objective == "csum" else "lookahead"]
     ships = ["{objective}.pt", None, None, None, "{objective}-nd.pt"]
     if objective == "cmax":
-        names += ["regret40", "small"]
-        ships = [*ships[:4], None, None, "{objective}-nd.pt"]
+        names += ["regret40", "small", "regret60", "regret60-small", "regret60-small8",
+                  "regret60-smallmix", "regret40b", "regret40b-best-small",
+                  "regret40b-last-small", "regret40b-lowlr", "regret40b-lowlr-small", "soup",
+                  "small23", "label200", "tail200"]
+        ships = [*ships[:4], *[None] * 15, "{objective}-nd.pt"]
     assert [s.name for s in plan] == names
     assert [s.ships for s in plan] == ships
     parser = build_parser()
-    argvs = [recipe.stage_argv(objective, tmp_path, i, plan, []) for i in range(len(plan))]
+    argvs = [None if st.soup else recipe.stage_argv(objective, tmp_path, i, plan, [])
+             for i, st in enumerate(plan)]
     for i, argv in enumerate(argvs):
+        if argv is None:
+            with pytest.raises(ValueError, match="soup"):
+                recipe.stage_argv(objective, tmp_path, i, plan, [])
+            continue
         ns = parser.parse_args(argv)  # every flag is one `matap train` knows
         assert ns.objective == objective and ns.out == str(recipe.stage_dir(tmp_path, i, plan[i]))
         assert not ns.resume
@@ -39,7 +47,7 @@ def test_the_shipped_stages_are_train_commands_chained(objective: str, tmp_path)
     assert _flag(argvs[1], "--init") == str(tmp_path / "1-layout1" / "best.pt")
     assert _flag(argvs[2], "--init") == str(tmp_path / "2-layout2" / "best.pt")
     assert _flag(argvs[3], "--init") == str(tmp_path / "3-opt" / "last.pt")
-    for argv in argvs[1:]:  # the shipped policy's decoding from stage 2 on
+    for argv in filter(None, argvs[1:]):  # the shipped policy's decoding from stage 2 on
         assert {"--nondelay", "--follow"} <= set(argv)
         assert _flag(argv, "--agent-choice") == "join"
     assert [_flag(a, "--features") for a in argvs[1:4]] == ["2", "2", "2"]
@@ -57,13 +65,44 @@ def test_the_shipped_stages_are_train_commands_chained(objective: str, tmp_path)
         assert _flag(argvs[4], "--teacher") == "lookahead-nd"
         assert _flag(argvs[5], "--init") == str(tmp_path / "5-lookahead" / "best.pt")
         assert _flag(argvs[6], "--init") == str(tmp_path / "6-regret40" / "last.pt")
-        assert [_flag(a, "--teacher") for a in argvs[5:]] == ["regret-nd", "regret-nd"]
-        assert [_flag(a, "--tickets") for a in argvs[5:]] == ["40", "4,6"]
-        assert plan[6].ship_from == "last"
+        assert [_flag(a, "--teacher") for a in argvs[5:7]] == ["regret-nd", "regret-nd"]
+        assert [_flag(a, "--tickets") for a in argvs[5:7]] == ["40", "4,6"]
+        _check_cmax_soup_stages(plan, argvs, tmp_path)
     assert all(st.ship_from in ("best", "last") for st in plan)
     (tmp_path / "3-opt").mkdir()
     (tmp_path / "3-opt" / "last.pt").write_bytes(b"")
     assert "--resume" in recipe.stage_argv(objective, tmp_path, 2, plan, [])
+
+
+def _check_cmax_soup_stages(plan, argvs, root) -> None:
+    """Stages 8-20: six fine-tunes of stage 7, their soup, and the two tail rounds after it
+    (the lineage of the model card's sessions 22-24)."""
+    d = [recipe.stage_dir(root, i, st) for i, st in enumerate(plan)]
+    small = [i for i, st in enumerate(plan) if st.name.endswith(("-small", "-small8",
+                                                                    "-smallmix"))]
+    assert small == [8, 9, 10, 12, 13, 15]
+    soup = plan.index(next(st for st in plan if st.soup))
+    assert soup == 16 and plan[soup].soup == tuple(small) and not plan[soup].flags
+    base, members = recipe.soup_inputs(root, soup, plan)
+    assert base == d[6] / "last.pt"  # stage 7, the file shipped in sessions 21-24
+    assert members == [d[i] / "last.pt" for i in small]
+    for i in small:  # each small round is stage 7's round (its epochs aside)
+        fixed = {k: v for k, v in _pairs(argvs[i]) if k not in ("--init", "--out", "--epochs",
+                                                                  "--mix-teacher")}
+        assert fixed == {k: v for k, v in _pairs(argvs[6]) if k not in ("--init", "--out",
+                                                                         "--epochs")}
+    assert [_flag(argvs[i], "--epochs") for i in small] == ["3", "8", "6", "3", "3", "3"]
+    assert plan[9].teacher_from == plan[10].teacher_from == 8 and plan[10].mix_from == (7,)
+    assert plan[14].teacher_from == 11 and _flag(argvs[14], "--lr") == "1e-4"
+    for i in (7, 11, 14, 18):  # each from stage 7's last weights, on its own fresh instances
+        assert _flag(argvs[i], "--init") == str(d[6] / "last.pt")
+    assert [_flag(argvs[i], "--instance-offset") for i in (7, 11, 14, 18)] == [
+        "10000", "20000", "20000", "50000"]
+    assert _flag(argvs[17], "--init") == str(d[soup] / "last.pt")
+    assert _flag(argvs[17], "--tickets") == "2,3"
+    assert _flag(argvs[19], "--init") == str(d[17] / "last.pt") and plan[19].teacher_from == 18
+    assert {_flag(argvs[i], "--tickets") for i in (18, 19)} == {"200"}
+    assert plan[19].ship_from == "last"
 
 
 @pytest.mark.parametrize("objective", ["csum", "cmax"])
@@ -113,8 +152,9 @@ def _tiny_plan(objective: str) -> list[recipe.Stage]:
             recipe.Stage("layout2", (*_TINY, *_ND, "--teacher", "best-nd"), init=(0, "best")),
             recipe.Stage("opt", (*sample, "--lr", "3e-4"), init=(1, "best")),
             recipe.Stage("settle", (*sample, "--lr", "1e-4"), init=(2, "last"), teacher_from=2),
+            recipe.Stage("soup", (), init=(3, "last"), soup=(2,)),
             recipe.Stage("mix", (*_TINY[:-6], "--tickets", "4", *_TINY[-4:], *_ND, "--teacher",
-                                 "sample-nd", "--samples", "2"), init=(3, "last"),
+                                 "sample-nd", "--samples", "2"), init=(4, "last"),
                          mix_from=(2,), ships="{objective}-nd.pt", ship_from="last")]
 
 
@@ -128,7 +168,16 @@ def test_a_recipe_runs_every_stage_resumes_and_ships(tmp_path, monkeypatch, caps
     assert main(argv) == 0
     plan = _tiny_plan("csum")
     dirs = [recipe.stage_dir(out, i, s) for i, s in enumerate(plan)]
-    for d in dirs:
+    trained = [d for d, st in zip(dirs, plan, strict=True) if not st.soup]
+    soup = json.loads((dirs[4] / "stage.json").read_text())
+    assert soup["soup"] == [str(dirs[3] / "last.pt"), str(dirs[2] / "last.pt")]
+    mean = [(a + b) / 2 for a, b in zip(load_model(dirs[3] / "last.pt")[0].state_dict().values(),
+                                        load_model(dirs[2] / "last.pt")[0].state_dict().values(),
+                                        strict=True)]
+    got = load_model(dirs[4] / "last.pt")[0].state_dict().values()
+    assert all(torch.allclose(a, b, atol=1e-6) for a, b in zip(got, mean, strict=True))
+    assert not (dirs[4] / "best.pt").exists()
+    for d in trained:
         marker = json.loads((d / "stage.json").read_text())
         ck = torch.load(d / "best.pt", weights_only=False)
         assert ck["command"] == marker["command"]  # each checkpoint records its own stage
@@ -137,19 +186,19 @@ def test_a_recipe_runs_every_stage_resumes_and_ships(tmp_path, monkeypatch, caps
     paper, _ = load_model(ship / "csum.pt")
     nd, ck = load_model(ship / "csum-nd.pt")
     assert paper.cfg.features == 1 and nd.cfg.features == 2 and nd.cfg.agents == "join"
-    assert ck["train_config"]["init"] == str(dirs[3] / "last.pt")
+    assert ck["train_config"]["init"] == str(dirs[4] / "last.pt")  # from the soup
     assert ck["train_config"]["mix_teacher"] == [str(dirs[2])]
     assert ck["train_config"]["tickets"] == 4
-    last, _ = load_model(dirs[4] / "last.pt")  # the stage ships its last weights
+    last, _ = load_model(dirs[5] / "last.pt")  # the stage ships its last weights
     assert all(torch.equal(a, b) for a, b in zip(nd.state_dict().values(),
                                                  last.state_dict().values(), strict=True))
     assert "optimizer" not in ck
     capsys.readouterr()
-    stamps = [(d / "best.pt").stat().st_mtime_ns for d in dirs]
+    stamps = [(d / "last.pt").stat().st_mtime_ns for d in dirs]
     assert main(argv) == 0  # a rerun: every stage is done, nothing trains again
     err = capsys.readouterr().err
-    assert err.count("done, skipped") == 5
-    assert [(d / "best.pt").stat().st_mtime_ns for d in dirs] == stamps
+    assert err.count("done, skipped") == 6
+    assert [(d / "last.pt").stat().st_mtime_ns for d in dirs] == stamps
 
 
 @pytest.mark.parametrize("extra, named", [(["--lr", "0.1"], "--lr"),
