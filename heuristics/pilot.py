@@ -66,14 +66,20 @@ def check_width(width: int | None) -> None:
 
 
 def rollout(state: State, order, objective: str, *, width: int | None = None,
-            deadline: float | None = None) -> tuple[State, dict]:
+            deadline: float | None = None, record: dict | None = None) -> tuple[State, dict]:
     """The pilot method (module docstring) from ``state`` (a dead-end-safe state) with the
     priority list ``order`` (every task of the instance, best first) as its base rule:
     returns the completed state and ``{"steps", "completions", "base_value", "stopped"}``
     (``base_value``: the list's own completion of ``state``, None where no step had two
     candidates). ``width``: complete only the list's first ``width`` candidates of a step.
     ``deadline``: a :func:`time.perf_counter` time after which the search stops and the best
-    completion met is returned (``stopped``). ``state`` itself is advanced.
+    completion met is returned (``stopped``). ``state`` itself is advanced. ``record``: a
+    dict that receives the search's own numbers, ``order`` (the task taken at each step, so
+    the non-delay replay of ``order`` with ``join`` agents rebuilds the plan), ``pairs``
+    ([step, task] for every candidate valued at a step with two or more, the list's choice
+    included) and ``vals`` (the objective of that candidate's completion by the list; for the
+    list's choice, the kept completion's, which is the same plan): the ``regret-pilot``
+    teacher's data (:func:`matap.learned.train.pilot_regret_teacher`).
 
     The result is never worse than the list's own completion of ``state``: the list is
     sequentially consistent (after its own choice it goes on as it would have), so the
@@ -86,6 +92,9 @@ def rollout(state: State, order, objective: str, *, width: int | None = None,
     base_value = None
     steps = completions = 0
     stopped = False
+    taken: list[int] = []
+    pairs: list[list[int]] = []
+    vals: list[float] = []
     while not state.done:
         cand = sorted(nondelay_candidates(state).tolist(), key=lambda u: rank[u])[:width]
         if not cand:  # cannot happen in safe mode
@@ -104,6 +113,9 @@ def rollout(state: State, order, objective: str, *, width: int | None = None,
                 completions += 1
             # else: the list's choice here is what the kept completion took next (the list is
             # sequentially consistent), so its completion is ``chosen`` itself
+            if record is not None:
+                pairs.append([len(taken), int(t)])
+                vals.append(float(chosen_value))
             for c in cand[1:]:
                 if deadline is not None and time.perf_counter() >= deadline:
                     stopped = True  # checked before every completion: one step can take seconds
@@ -111,11 +123,17 @@ def rollout(state: State, order, objective: str, *, width: int | None = None,
                 done = _complete(state, order, c)
                 completions += 1
                 v = done.objective_value(objective)
+                if record is not None:
+                    pairs.append([len(taken), int(c)])
+                    vals.append(float(v))
                 if v < chosen_value - _TIE:
                     t, chosen, chosen_value = c, done, v
             if stopped:
                 break
         state.step(t, join_agents(state, t), check=False)
+        taken.append(int(t))
+    if record is not None:
+        record.update(order=taken, pairs=pairs, vals=vals)
     final = chosen if stopped else state
     if chosen is not None and chosen.objective_value(objective) < \
             final.objective_value(objective) - _TIE:

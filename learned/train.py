@@ -25,6 +25,11 @@ instances no run with the default has seen) and solved by a *teacher*:
   task loss of a step is then cost-sensitive (:func:`imitation_loss` ``regret``: the
   cross-entropy against softmax(-regret / ``--regret-temp``) or, ``--regret-loss expected``,
   the expected regret), one round of approximate policy iteration on the policy's own states;
+* ``regret-pilot``: the same regret data from the ``pilot`` search instead of a policy (no
+  ``--init`` needed): the states along ``pilot``'s own plan (LPT for C_max, SPT for C_sum, every
+  candidate completed) and, at every step with two or more candidates, the value of each
+  candidate's completion by the rule, the numbers ``pilot`` computes to choose
+  (:func:`pilot_regret_teacher`); the same losses as ``regret-nd``;
 * ``opt-nd``: ``best-nd``, replaced on small instances (:data:`OPT_ND_MAX_TASKS`) by the best
   non-delay plan (:func:`matap.heuristics.nd_search.best_nondelay`, the proven optimum on
   every instance of the ``gaps`` preset), replayed in its own order.
@@ -99,7 +104,10 @@ PG_SEED0 = 3_100_000
 #: phase 3: its replay generator starts at PG_GEN_SEED + 7919 * seed + the step it starts at
 PG_GEN_SEED = 13
 TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd",
-            "lookahead-nd", "regret-nd")
+            "lookahead-nd", "regret-nd", "regret-pilot")
+#: the teachers whose entries carry per-candidate completion values (``pairs``, ``vals``),
+#: trained on with :func:`imitation_loss` ``regret``
+REGRET_TEACHERS = ("regret-nd", "regret-pilot")
 #: the teachers that need the ``--init`` policy
 POLICY_TEACHERS = ("sample-nd", "lookahead-nd", "regret-nd")
 #: ``regret-nd``'s task losses (:func:`imitation_loss` ``regret_loss``)
@@ -206,6 +214,10 @@ def teacher_plan(inst: Instance, objective: str, teacher: str, time_limit: float
         return teacher_plan_nd(inst, objective)[:2]
     elif teacher == "opt-nd":
         return teacher_plan_opt_nd(inst, objective)[:2]
+    elif teacher == "regret-pilot":  # its plan (the entries also carry the search's values)
+        from matap.heuristics import pilot
+
+        res = pilot.solve(inst, objective)
     else:
         raise ValueError(f"unknown teacher {teacher!r} (known: {', '.join(TEACHERS)})")
     return res.plan, evaluate(inst, res.plan).objective(objective)
@@ -315,6 +327,36 @@ def regret_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
                "sequences": [list(map(int, q)) for q in plan.sequences], "order": order,
                "pairs": [[int(i), int(c)] for i, c in pairs],
                "vals": [float(x) for x in vals.tolist()], "order_value": value}
+
+
+def pilot_regret_teacher(seeds: list[int], cfg: TrainConfig, progress: bool = False):
+    """The ``regret-pilot`` teacher's data, in ``regret-nd``'s entry format: per instance the
+    plan of the ``pilot`` search (:func:`matap.heuristics.pilot.rollout` from the rule's
+    priority list, LPT for C_max and SPT for C_sum, every candidate completed), the ``order``
+    it took the tasks in (its non-delay replay with ``join`` agents is that plan), and for
+    every step with two or more candidates each candidate's completion value (``pairs``
+    [step, task] and ``vals``, the taken task included with the value of the completion it
+    kept), so that :func:`regret_matrix` gives the regret of every candidate at every state
+    ``pilot`` visits. Deterministic: an entry depends on its seed alone. Yields one entry per
+    instance."""
+    from tqdm import tqdm
+
+    from matap.heuristics.pilot import DEFAULT_RULE, rollout
+    from matap.heuristics.rules import priority_order
+    from matap.mdp import State
+
+    for s in tqdm(seeds, desc="teacher", disable=not progress):
+        inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
+        rec: dict = {}
+        final, _ = rollout(State(inst, safe=True),
+                           priority_order(inst, DEFAULT_RULE[cfg.objective])[0],
+                           cfg.objective, record=rec)
+        plan = final.plan()
+        value = evaluate(inst, plan).objective(cfg.objective)
+        yield {"seed": s, "fcfs": fcfs_value(inst, cfg.objective), "value": value,
+               "sequences": [list(map(int, q)) for q in plan.sequences],
+               "order": rec["order"], "pairs": rec["pairs"], "vals": rec["vals"],
+               "order_value": value}
 
 
 def teacher_plan_opt_nd(inst: Instance, objective: str) -> tuple[Plan, float, dict]:
@@ -930,6 +972,9 @@ def teacher_entries(model: PolicyNet | None, seeds: list[int], cfg: TrainConfig,
     if cfg.teacher == "regret-nd":
         yield from regret_teacher(model, seeds, cfg, progress)
         return
+    if cfg.teacher == "regret-pilot":
+        yield from pilot_regret_teacher(seeds, cfg, progress)
+        return
     for s in tqdm(seeds, desc="teacher", disable=not progress):
         inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
         extra: dict = {}
@@ -1252,7 +1297,7 @@ def train(cfg: TrainConfig, out: str | Path, *, resume: bool = False, progress: 
                  if cfg.focus > 0 or cfg.focus_weight != 1 else None)
         keep = [keep_of.get(d["seed"]) for d in batch_d] if cfg.keep_sets else None
         regret = None
-        if cfg.teacher == "regret-nd":  # each entry's matrix built once per run
+        if cfg.teacher in REGRET_TEACHERS:  # each entry's matrix built once per run
             for inst, d in zip(insts, batch_d, strict=True):
                 key = (d.get("mix", -1), d["seed"])
                 if key not in regret_of:

@@ -418,3 +418,67 @@ def test_an_instance_offset_moves_the_runs_instances_and_is_checked(tmp_path, ca
         assert "--instance-offset" in err and err.count("\n") == 1, err
     assert not (tmp_path / "r").exists()
 
+
+
+def test_a_pilot_regret_run_trains_on_pilots_states_and_values(tmp_path) -> None:
+    """``--teacher regret-pilot``: each entry is the ``pilot`` method's plan (the registry's, so
+    the same plan and value), in the order pilot took its tasks (which replays it), and at every
+    step with two or more candidates every candidate of the step's non-delay set with the value
+    of its completion by the rule's list, computed here independently on the state; the taken
+    task is a best one of its step, so each regret row is 0 there. The run trains on them."""
+    from matap import methods as registry
+    from matap.heuristics.pilot import DEFAULT_RULE
+    from matap.learned.train import regret_matrix
+
+    tickets = 4
+    cfg = TrainConfig(objective="cmax", model="tiny", tickets=tickets, agents=AG,
+                      teacher="regret-pilot", instances=3, epochs=2, batch=2, val=1, val_every=1,
+                      threads=1, nondelay=True, follow=True, regret_loss="expected",
+                      model_overrides={"features": 3, "agents": "join"})
+    train(cfg, tmp_path / "run", progress=False, log=lambda *_: None)
+    assert (tmp_path / "run" / "last.pt").is_file()
+    data = [json.loads(x) for x in (tmp_path / "run" / "teacher.jsonl").read_text().splitlines()]
+    assert len(data) == 3
+    for d in data:
+        inst = _instance(d["seed"], tickets)
+        ref = registry.solve("pilot", inst, "cmax")
+        assert d["value"] == pytest.approx(ref.value)
+        assert replay_order(inst, d["order"], "cmax")[1] == pytest.approx(ref.value)
+        lst = priority_order(inst, DEFAULT_RULE["cmax"])[0]
+        state = State(inst, safe=True)
+        want = []
+        for i, t in enumerate(d["order"]):
+            cand = nondelay_candidates(state).tolist()
+            assert t in cand
+            if len(cand) > 1:
+                vals = {}
+                for c in cand:
+                    s2 = state.copy()
+                    s2.step(c, join_agents(s2, c))
+                    decode_nondelay(s2, lst)
+                    vals[c] = evaluate(inst, s2.plan()).objective("cmax")
+                assert vals[t] == pytest.approx(min(vals.values()))  # pilot takes a best one
+                want += [(i, c, vals[c]) for c in cand]
+            state.step(t, join_agents(state, t))
+        got = sorted((i, c, v) for (i, c), v in zip(d["pairs"], d["vals"], strict=True))
+        want.sort()
+        assert want  # every instance here has a step with a choice
+        assert [(i, c) for i, c, _ in got] == [(i, c) for i, c, _ in want]
+        assert [v for *_, v in got] == pytest.approx([v for *_, v in want])
+        r = regret_matrix(inst.n_tasks, d["order"], d["order_value"], d["pairs"], d["vals"])
+        assert np.all(r[np.arange(len(d["order"])), d["order"]] == 0.0)
+        assert np.all(r[np.isfinite(r)] >= 0.0)
+
+
+def test_the_pilot_regret_teacher_needs_the_nondelay_order(tmp_path, capsys) -> None:
+    from matap.cli import main
+
+    base = ["train", "--objective", "cmax", "--model", "tiny", "--tickets", "4", "--agents",
+            "DR=2,HW=2,WR=1,WS=1", "--instances", "2", "--epochs", "1", "--val", "1",
+            "--threads", "1", "--no-progress", "--out", str(tmp_path / "r"),
+            "--teacher", "regret-pilot"]
+    for extra in ([], ["--nondelay"], ["--nondelay", "--follow", "--keep-sets"]):
+        assert main([*base, *extra]) == 2, extra
+        err = capsys.readouterr().err
+        assert "regret-pilot" in err and "Traceback" not in err and err.count("\n") == 1, err
+    assert not (tmp_path / "r").exists()

@@ -196,6 +196,10 @@ def test_train_cli_runs_and_rejects_bad_flags(tmp_path, capsys) -> None:
     from matap.learned.train import REGRET_LOSSES
 
     assert CLI_LOSSES == REGRET_LOSSES
+    from matap.commands.train import REGRET_TEACHERS as CLI_REGRET
+    from matap.learned.train import REGRET_TEACHERS
+
+    assert CLI_REGRET == REGRET_TEACHERS
     from matap.commands.train import MAX_TRAIN_SEEDS as CLI_MAX
     from matap.learned.train import MAX_TRAIN_SEEDS
 

@@ -10,7 +10,9 @@ ORDER = 80
 #: ``matap.learned.train.TEACHERS`` (repeated here so that a bad flag fails before torch loads;
 #: ``tests/test_learned_train.py`` checks that the two agree)
 TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd",
-            "lookahead-nd", "regret-nd")
+            "lookahead-nd", "regret-nd", "regret-pilot")
+#: ``matap.learned.train.REGRET_TEACHERS`` (likewise)
+REGRET_TEACHERS = ("regret-nd", "regret-pilot")
 #: ``matap.learned.train.REGRET_LOSSES`` (likewise; checked in the same test)
 REGRET_LOSSES = ("soft", "expected")
 #: ``matap.learned.train.MAX_TRAIN_SEEDS`` (likewise)
@@ -59,7 +61,9 @@ def add_arguments(p) -> None:
                         "better of opt-nd and the --init policy's greedy plan improved by "
                         "one-step lookahead), regret-nd (the --init policy's greedy plan and the "
                         "completion value of every one-task deviation from its order: training "
-                        "on the regret of each candidate at each of its steps); default ls)")
+                        "on the regret of each candidate at each of its steps), regret-pilot "
+                        "(the same data from the pilot search: the states along pilot's plan and "
+                        "the rule's completion value of every candidate; no --init); default ls)")
     p.add_argument("--teacher-time", type=float, default=0.25, help="seconds of ls per instance")
     p.add_argument("--instances", type=int, default=400, help="imitation instances")
     p.add_argument("--instance-offset", type=int, default=0, metavar="K",
@@ -97,14 +101,14 @@ def add_arguments(p) -> None:
                         "--nondelay --follow; cached in the run folder's improved.jsonl; "
                         "default 0: none)")
     p.add_argument("--regret-temp", type=float, default=0.5,
-                   help="regret-nd: temperature of the soft targets softmax(-regret / T), the "
+                   help="regret-nd, regret-pilot: temperature of the soft targets softmax(-regret / T), the "
                         "regret in points of percent of the plan's value (default 0.5)")
     p.add_argument("--mix-teacher", action="append", default=[], metavar="RUN",
                    help="also train on the teacher data of the finished run folder RUN (its "
                         "instances from its own --tickets/--agents/--profile; same --objective, "
                         "--teacher, --nondelay and --follow); may be given more than once")
     p.add_argument("--regret-loss", default="soft",
-                   help="regret-nd: soft (cross-entropy against the soft targets, default) or "
+                   help="regret-nd, regret-pilot: soft (cross-entropy against the soft targets, default) or "
                         "expected (the expected regret of the step's task distribution)")
     p.add_argument("--teacher-workers", type=int, default=1,
                    help="processes computing the teacher data and its improvement (one thread "
@@ -266,11 +270,12 @@ def run(args) -> int:
         raise MatapInputError(f"--regret-loss: must be one of {', '.join(REGRET_LOSSES)}, "
                               f"got {args.regret_loss!r}")
     regret_flags = args.regret_temp != 0.5 or args.regret_loss != "soft"
-    if regret_flags and args.teacher != "regret-nd":
-        raise MatapInputError("--regret-temp/--regret-loss: need --teacher regret-nd")
-    if args.teacher == "regret-nd" and (args.improve_passes or args.keep_sets):
-        raise MatapInputError("--teacher regret-nd: takes neither --improve-passes nor "
-                              "--keep-sets (its regrets are those of the policy's own order)")
+    if regret_flags and args.teacher not in REGRET_TEACHERS:
+        raise MatapInputError("--regret-temp/--regret-loss: need --teacher regret-nd or "
+                              "regret-pilot")
+    if args.teacher in REGRET_TEACHERS and (args.improve_passes or args.keep_sets):
+        raise MatapInputError(f"--teacher {args.teacher}: takes neither --improve-passes nor "
+                              "--keep-sets (its regrets are those of the teacher's own order)")
     for m in args.mix_teacher:
         if not (Path(m) / "config.json").is_file() or not (Path(m) / "teacher.jsonl").is_file():
             raise MatapInputError(f"--mix-teacher: {m!r} is not a run folder with teacher data "
@@ -332,10 +337,13 @@ def run(args) -> int:
         raise MatapInputError(f"--device: must be cpu or cuda (when present), got {device!r}")
     from matap.jsonio import OutputError, check_output_path
 
-    nd_teachers = ("best-nd", "sample-nd", "opt-nd", "lookahead-nd", "regret-nd")
+    nd_teachers = ("best-nd", "sample-nd", "opt-nd", "lookahead-nd", *REGRET_TEACHERS)
     if args.follow and not (args.nondelay and args.teacher in nd_teachers):
         raise MatapInputError("--follow: needs --nondelay and --teacher best-nd, sample-nd, "
-                              "opt-nd, lookahead-nd or regret-nd")
+                              "opt-nd, lookahead-nd, regret-nd or regret-pilot")
+    if args.teacher == "regret-pilot" and not (args.nondelay and args.follow):
+        raise MatapInputError("--teacher regret-pilot: needs --nondelay --follow (its values "
+                              "are those of pilot's own non-delay order)")
     if args.teacher in ("sample-nd", "lookahead-nd", "regret-nd") and not (
             args.nondelay and args.follow and args.init):
         raise MatapInputError(f"--teacher {args.teacher}: needs --nondelay --follow --init CKPT")
