@@ -66,13 +66,16 @@ def _replay(inst: Instance, order: list[int]) -> tuple[BatchedEnv, list[list[int
 
 
 def completions(inst: Instance, order: list[int], pairs: list[tuple[int, int]],
-                objective: str, *, orders: bool = False):
+                objective: str, *, orders: bool = False, by: list[int] | None = None):
     """(len(pairs),) float64: the value of the completion (module docstring) of each
     (step i, task c) of ``pairs``; c must be in step i's non-delay set along ``order``.
-    ``orders``: also return each completion's construction order (a list per pair)."""
+    ``orders``: also return each completion's construction order (a list per pair). ``by``:
+    the priority list that completes (every task, best first; default ``order`` itself), the
+    prefix before step i being ``order``'s either way."""
     n = len(order)
+    lst = order if by is None else by
     pos = torch.full((inst.n_tasks,), float(n), dtype=torch.float64)
-    pos[torch.as_tensor(order)] = torch.arange(n, dtype=torch.float64)
+    pos[torch.as_tensor(lst)] = torch.arange(len(lst), dtype=torch.float64)
     R = len(pairs)
     env = BatchedEnv([inst], repeat=R, safe=True)
     at = torch.as_tensor([i for i, _ in pairs])
@@ -91,22 +94,26 @@ def completions(inst: Instance, order: list[int], pairs: list[tuple[int, int]],
 
 
 def one_task_deviations(inst: Instance, order: list[int], objective: str, *,
-                        max_rows: int = 512, with_orders: bool = False
+                        max_rows: int = 512, with_orders: bool = False,
+                        by: list[int] | None = None
                         ) -> tuple[float, list[tuple[int, int]], torch.Tensor, list[list[int]]]:
     """Every one-task deviation from ``order`` and its completion: ``order``'s value, the
     (step, task) pairs (every other task of each step's non-delay set), their completion
     values and (``with_orders``, else []) completion orders; ``max_rows`` completions run at
-    a time."""
+    a time. ``by``: complete by this priority list instead of ``order`` (:func:`completions`);
+    then the pairs also hold ``order``'s own task at every step with two or more candidates,
+    whose completion by ``by`` is not ``order``'s value."""
     sets, value = replay_order(inst, order, objective)
-    pairs = [(i, c) for i, nd in enumerate(sets) for c in nd if c != order[i]]
+    pairs = [(i, c) for i, nd in enumerate(sets) for c in nd
+             if c != order[i] or (by is not None and len(nd) > 1)]
     vals, orders = [torch.zeros(0, dtype=torch.float64)], []
     for j in range(0, len(pairs), max_rows):
         chunk = pairs[j : j + max_rows]
         if with_orders:
-            v, o = completions(inst, order, chunk, objective, orders=True)
+            v, o = completions(inst, order, chunk, objective, orders=True, by=by)
             orders += o
         else:
-            v = completions(inst, order, chunk, objective)
+            v = completions(inst, order, chunk, objective, by=by)
         vals.append(v)
     return value, pairs, torch.cat(vals), orders
 

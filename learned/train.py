@@ -30,6 +30,11 @@ instances no run with the default has seen) and solved by a *teacher*:
   candidate completed) and, at every step with two or more candidates, the value of each
   candidate's completion by the rule, the numbers ``pilot`` computes to choose
   (:func:`pilot_regret_teacher`); the same losses as ``regret-nd``;
+* ``regret-rule``: ``regret-nd``'s states (the ``--init`` policy's own greedy plan) with
+  ``pilot``'s values: every candidate of every step with two or more, the policy's own task
+  included, valued by its completion by the rule's list (LPT for C_max, SPT for C_sum), so the
+  step's best is ``pilot``'s one-step choice there (DAgger with ``pilot``'s decision as the
+  expert); the same losses;
 * ``opt-nd``: ``best-nd``, replaced on small instances (:data:`OPT_ND_MAX_TASKS`) by the best
   non-delay plan (:func:`matap.heuristics.nd_search.best_nondelay`, the proven optimum on
   every instance of the ``gaps`` preset), replayed in its own order.
@@ -104,12 +109,12 @@ PG_SEED0 = 3_100_000
 #: phase 3: its replay generator starts at PG_GEN_SEED + 7919 * seed + the step it starts at
 PG_GEN_SEED = 13
 TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd",
-            "lookahead-nd", "regret-nd", "regret-pilot")
+            "lookahead-nd", "regret-nd", "regret-pilot", "regret-rule")
 #: the teachers whose entries carry per-candidate completion values (``pairs``, ``vals``),
 #: trained on with :func:`imitation_loss` ``regret``
-REGRET_TEACHERS = ("regret-nd", "regret-pilot")
+REGRET_TEACHERS = ("regret-nd", "regret-pilot", "regret-rule")
 #: the teachers that need the ``--init`` policy
-POLICY_TEACHERS = ("sample-nd", "lookahead-nd", "regret-nd")
+POLICY_TEACHERS = ("sample-nd", "lookahead-nd", "regret-nd", "regret-rule")
 #: ``regret-nd``'s task losses (:func:`imitation_loss` ``regret_loss``)
 REGRET_LOSSES = ("soft", "expected")
 #: the ``opt-nd`` teacher searches every non-delay plan of the instances with at most this many
@@ -310,7 +315,10 @@ def regret_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
     the order as its own completion rule), from which :func:`regret_matrix` gives the regret
     of every candidate at every step of the policy's own construction. The run then trains on
     those regrets (``imitation_loss`` ``regret``): approximate policy iteration, one round, on
-    the states the policy itself visits. Yields one entry per instance."""
+    the states the policy itself visits. ``regret-rule`` (same entry format): the completions
+    are by the rule's priority list (``by``, :func:`matap.learned.keep.one_task_deviations`) and
+    the policy's own task at every step with two or more candidates is among the pairs too.
+    Yields one entry per instance."""
     from tqdm import tqdm
 
     from .keep import one_task_deviations
@@ -320,7 +328,13 @@ def regret_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
         inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
         env = construct(model, [inst], nondelay=True)
         order = [t for t, _ in env.actions(0)]
-        value, pairs, vals, _ = one_task_deviations(inst, order, cfg.objective)
+        by = None
+        if cfg.teacher == "regret-rule":  # the rule completes (pilot's values)
+            from matap.heuristics.pilot import DEFAULT_RULE
+            from matap.heuristics.rules import priority_order
+
+            by = [int(t) for t in priority_order(inst, DEFAULT_RULE[cfg.objective])[0]]
+        value, pairs, vals, _ = one_task_deviations(inst, order, cfg.objective, by=by)
         plan = env.plans()[0]
         yield {"seed": s, "fcfs": fcfs_value(inst, cfg.objective),
                "value": evaluate(inst, plan).objective(cfg.objective),
@@ -969,7 +983,7 @@ def teacher_entries(model: PolicyNet | None, seeds: list[int], cfg: TrainConfig,
     if cfg.teacher == "lookahead-nd":
         yield from lookahead_teacher(model, seeds, cfg, progress)
         return
-    if cfg.teacher == "regret-nd":
+    if cfg.teacher in ("regret-nd", "regret-rule"):
         yield from regret_teacher(model, seeds, cfg, progress)
         return
     if cfg.teacher == "regret-pilot":

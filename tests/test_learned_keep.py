@@ -482,3 +482,44 @@ def test_the_pilot_regret_teacher_needs_the_nondelay_order(tmp_path, capsys) -> 
         err = capsys.readouterr().err
         assert "regret-pilot" in err and "Traceback" not in err and err.count("\n") == 1, err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_rule_regret_run_values_the_policys_states_by_the_rules_completions(tmp_path) -> None:
+    """``--teacher regret-rule``: the --init policy's greedy plan in its own order (as
+    ``regret-nd``), and at every step with two or more candidates every candidate, the
+    policy's own task included, with the value of its completion by the LPT list, computed
+    here independently on the numpy MDP; so each step's best is ``pilot``'s one-step choice."""
+    from matap.heuristics.pilot import DEFAULT_RULE
+    from matap.learned.rollout import construct
+    from matap.learned.train import load_model, regret_matrix
+
+    init = _regret_init(tmp_path)
+    train(_regret_cfg(init, 4, teacher="regret-rule", instances=3, regret_loss="expected"),
+          tmp_path / "run", progress=False, log=lambda *_: None)
+    assert (tmp_path / "run" / "last.pt").is_file()
+    data = [json.loads(x) for x in (tmp_path / "run" / "teacher.jsonl").read_text().splitlines()]
+    net = load_model(init)[0]
+    assert len(data) == 3
+    for d in data:
+        inst = _instance(d["seed"], 4)
+        env = construct(net, [inst], nondelay=True)
+        assert d["order"] == [t for t, _ in env.actions(0)]
+        lst = priority_order(inst, DEFAULT_RULE["cmax"])[0]
+        state = State(inst, safe=True)
+        want = []
+        for i, t in enumerate(d["order"]):
+            cand = nondelay_candidates(state).tolist()
+            if len(cand) > 1:
+                for c in cand:
+                    s2 = state.copy()
+                    s2.step(c, join_agents(s2, c))
+                    decode_nondelay(s2, lst)
+                    want.append((i, c, evaluate(inst, s2.plan()).objective("cmax")))
+            state.step(t, join_agents(state, t))
+        got = sorted((i, c, v) for (i, c), v in zip(d["pairs"], d["vals"], strict=True))
+        want.sort()
+        assert want
+        assert [(i, c) for i, c, _ in got] == [(i, c) for i, c, _ in want]
+        assert [v for *_, v in got] == pytest.approx([v for *_, v in want])
+        r = regret_matrix(inst.n_tasks, d["order"], d["order_value"], d["pairs"], d["vals"])
+        assert np.all(r[np.isfinite(r)] >= 0.0) and np.all(np.isfinite(r).sum(1) >= 1)

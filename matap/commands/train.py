@@ -10,9 +10,9 @@ ORDER = 80
 #: ``matap.learned.train.TEACHERS`` (repeated here so that a bad flag fails before torch loads;
 #: ``tests/test_learned_train.py`` checks that the two agree)
 TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd", "opt-nd",
-            "lookahead-nd", "regret-nd", "regret-pilot")
+            "lookahead-nd", "regret-nd", "regret-pilot", "regret-rule")
 #: ``matap.learned.train.REGRET_TEACHERS`` (likewise)
-REGRET_TEACHERS = ("regret-nd", "regret-pilot")
+REGRET_TEACHERS = ("regret-nd", "regret-pilot", "regret-rule")
 #: ``matap.learned.train.REGRET_LOSSES`` (likewise; checked in the same test)
 REGRET_LOSSES = ("soft", "expected")
 #: ``matap.learned.train.MAX_TRAIN_SEEDS`` (likewise)
@@ -63,7 +63,9 @@ def add_arguments(p) -> None:
                         "completion value of every one-task deviation from its order: training "
                         "on the regret of each candidate at each of its steps), regret-pilot "
                         "(the same data from the pilot search: the states along pilot's plan and "
-                        "the rule's completion value of every candidate; no --init); default ls)")
+                        "the rule's completion value of every candidate; no --init), regret-rule "
+                        "(regret-nd's states, every candidate valued by the rule's completion); "
+                        "default ls)")
     p.add_argument("--teacher-time", type=float, default=0.25, help="seconds of ls per instance")
     p.add_argument("--instances", type=int, default=400, help="imitation instances")
     p.add_argument("--instance-offset", type=int, default=0, metavar="K",
@@ -340,11 +342,11 @@ def run(args) -> int:
     nd_teachers = ("best-nd", "sample-nd", "opt-nd", "lookahead-nd", *REGRET_TEACHERS)
     if args.follow and not (args.nondelay and args.teacher in nd_teachers):
         raise MatapInputError("--follow: needs --nondelay and --teacher best-nd, sample-nd, "
-                              "opt-nd, lookahead-nd, regret-nd or regret-pilot")
+                              "opt-nd, lookahead-nd, regret-nd, regret-pilot or regret-rule")
     if args.teacher == "regret-pilot" and not (args.nondelay and args.follow):
         raise MatapInputError("--teacher regret-pilot: needs --nondelay --follow (its values "
                               "are those of pilot's own non-delay order)")
-    if args.teacher in ("sample-nd", "lookahead-nd", "regret-nd") and not (
+    if args.teacher in ("sample-nd", "lookahead-nd", "regret-nd", "regret-rule") and not (
             args.nondelay and args.follow and args.init):
         raise MatapInputError(f"--teacher {args.teacher}: needs --nondelay --follow --init CKPT")
     if args.focus > 0 and args.teacher != "lookahead-nd":
