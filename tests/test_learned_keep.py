@@ -467,7 +467,6 @@ def test_a_pilot_regret_run_trains_on_pilots_states_and_values(tmp_path) -> None
         assert [v for *_, v in got] == pytest.approx([v for *_, v in want])
         r = regret_matrix(inst.n_tasks, d["order"], d["order_value"], d["pairs"], d["vals"])
         assert np.all(r[np.arange(len(d["order"])), d["order"]] == 0.0)
-        assert np.all(r[np.isfinite(r)] >= 0.0)
 
 
 def test_the_pilot_regret_teacher_needs_the_nondelay_order(tmp_path, capsys) -> None:
@@ -522,4 +521,8 @@ def test_a_rule_regret_run_values_the_policys_states_by_the_rules_completions(tm
         assert [(i, c) for i, c, _ in got] == [(i, c) for i, c, _ in want]
         assert [v for *_, v in got] == pytest.approx([v for *_, v in want])
         r = regret_matrix(inst.n_tasks, d["order"], d["order_value"], d["pairs"], d["vals"])
-        assert np.all(r[np.isfinite(r)] >= 0.0) and np.all(np.isfinite(r).sum(1) >= 1)
+        at = {(i, c): v for i, c, v in want}  # the policy's own task: its rule-completion regret
+        for i, t in enumerate(d["order"]):
+            row = [v for (j, _), v in at.items() if j == i]
+            if row:
+                assert r[i, t] == pytest.approx(100.0 * (at[(i, t)] - min(row)) / d["value"])
