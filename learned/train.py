@@ -177,6 +177,8 @@ class TrainConfig:
     teacher_workers: int = 1  # processes computing teacher data (same entries for any number)
     regret_temp: float = 0.5  # regret-nd: temperature of the soft targets (points of percent)
     regret_loss: str = "soft"  # regret-nd: soft (cross-entropy) or expected (expected regret)
+    regret_lists: int = 1  # regret-nd: completion lists per candidate (1: the greedy order)
+    regret_list_temp: float = 0.3  # regret-nd: temperature of the sampled completion lists
     mix_teacher: list = field(default_factory=list)  # run folders whose teacher data joins
     instance_offset: int = 0  # imitation instances: seeds TRAIN_SEED0 + offset + i
 
@@ -318,10 +320,16 @@ def regret_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
     the states the policy itself visits. ``regret-rule`` (same entry format): the completions
     are by the rule's priority list (``by``, :func:`matap.learned.keep.one_task_deviations`) and
     the policy's own task at every step with two or more candidates is among the pairs too.
-    Yields one entry per instance."""
+    ``regret-nd`` with ``cfg.regret_lists`` K > 1: each pair's value is the mean of K
+    completions, by the greedy order and by the orders of K - 1 non-delay samples of the
+    policy at ``cfg.regret_list_temp`` (keys 1 .. K - 1 of :func:`~.rollout.construct`, so
+    an entry is a function of its seed), the pairs holding the own task at every branching
+    step as with ``by``: an estimate of the candidate's value under the policy's completions
+    with less of the noise of one list (model card, "Session 27"). Yields one entry per
+    instance."""
     from tqdm import tqdm
 
-    from .keep import one_task_deviations
+    from .keep import one_task_deviations, replay_order
 
     model.eval()
     for s in tqdm(seeds, desc="teacher", disable=not progress):
@@ -334,7 +342,16 @@ def regret_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
             from matap.heuristics.rules import priority_order
 
             by = [int(t) for t in priority_order(inst, DEFAULT_RULE[cfg.objective])[0]]
-        value, pairs, vals, _ = one_task_deviations(inst, order, cfg.objective, by=by)
+        if cfg.teacher == "regret-nd" and cfg.regret_lists > 1:
+            senv = construct(model, [inst], nondelay=True, greedy=False,
+                             repeat=cfg.regret_lists - 1, key_offset=1,
+                             temperature=cfg.regret_list_temp)
+            lists = [order] + [[t for t, _ in senv.actions(b)] for b in range(senv.B)]
+            runs = [one_task_deviations(inst, order, cfg.objective, by=q) for q in lists]
+            value, pairs = replay_order(inst, order, cfg.objective)[1], runs[0][1]
+            vals = torch.stack([r[2] for r in runs]).mean(0)
+        else:
+            value, pairs, vals, _ = one_task_deviations(inst, order, cfg.objective, by=by)
         plan = env.plans()[0]
         yield {"seed": s, "fcfs": fcfs_value(inst, cfg.objective),
                "value": evaluate(inst, plan).objective(cfg.objective),

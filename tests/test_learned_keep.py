@@ -311,6 +311,10 @@ def test_regret_flags_are_one_line_and_exit_2(tmp_path, capsys) -> None:
              (["--regret-loss", "hinge", "--teacher", "regret-nd", *nd], "--regret-loss"),
              (["--regret-loss", "expected", "--teacher", "best-nd"], "--regret"),
              (["--teacher", "regret-nd", "--keep-sets", *nd], "regret-nd"),
+             (["--regret-lists", "0", "--teacher", "regret-nd", *nd], "--regret-lists"),
+             (["--regret-lists", "2", "--teacher", "regret-pilot", "--nondelay", "--follow"],
+              "--regret-lists"),
+             (["--regret-list-temp", "-1", "--teacher", "regret-nd", *nd], "--regret-list-temp"),
              (["--teacher", "regret-nd"], "regret-nd")]
     for extra, flag in cases:
         assert main([*base, *extra]) == 2, extra
@@ -483,6 +487,38 @@ def test_the_pilot_regret_teacher_needs_the_nondelay_order(tmp_path, capsys) -> 
     assert not (tmp_path / "r").exists()
 
 
+def _oracle_values(inst, order: list[int], lists: list[list[int]]) -> list[tuple]:
+    """Sorted (step, task, value) of every candidate, the own task included, at every step of
+    ``order`` with two or more candidates: the mean over ``lists`` of the numpy MDP's
+    completion of "``order``'s prefix, the candidate, then ``list``'s priority"."""
+    state = State(inst, safe=True)
+    want = []
+    for i, t in enumerate(order):
+        cand = nondelay_candidates(state).tolist()
+        if len(cand) > 1:
+            for c in cand:
+                vs = []
+                for lst in lists:
+                    s2 = state.copy()
+                    s2.step(c, join_agents(s2, c))
+                    decode_nondelay(s2, lst)
+                    vs.append(evaluate(inst, s2.plan()).objective("cmax"))
+                want.append((i, c, float(np.mean(vs))))
+        state.step(t, join_agents(state, t))
+    return sorted(want)
+
+
+def _entries(run) -> list[dict]:
+    return [json.loads(x) for x in (run / "teacher.jsonl").read_text().splitlines()]
+
+
+def _assert_entry_values(d: dict, want: list[tuple]) -> None:
+    got = sorted((i, c, v) for (i, c), v in zip(d["pairs"], d["vals"], strict=True))
+    assert want
+    assert [(i, c) for i, c, _ in got] == [(i, c) for i, c, _ in want]
+    assert [v for *_, v in got] == pytest.approx([v for *_, v in want])
+
+
 def test_a_rule_regret_run_values_the_policys_states_by_the_rules_completions(tmp_path) -> None:
     """``--teacher regret-rule``: the --init policy's greedy plan in its own order (as
     ``regret-nd``), and at every step with two or more candidates every candidate, the
@@ -496,7 +532,7 @@ def test_a_rule_regret_run_values_the_policys_states_by_the_rules_completions(tm
     train(_regret_cfg(init, 4, teacher="regret-rule", instances=3, regret_loss="expected"),
           tmp_path / "run", progress=False, log=lambda *_: None)
     assert (tmp_path / "run" / "last.pt").is_file()
-    data = [json.loads(x) for x in (tmp_path / "run" / "teacher.jsonl").read_text().splitlines()]
+    data = _entries(tmp_path / "run")
     net = load_model(init)[0]
     assert len(data) == 3
     for d in data:
@@ -504,25 +540,36 @@ def test_a_rule_regret_run_values_the_policys_states_by_the_rules_completions(tm
         env = construct(net, [inst], nondelay=True)
         assert d["order"] == [t for t, _ in env.actions(0)]
         lst = priority_order(inst, DEFAULT_RULE["cmax"])[0]
-        state = State(inst, safe=True)
-        want = []
-        for i, t in enumerate(d["order"]):
-            cand = nondelay_candidates(state).tolist()
-            if len(cand) > 1:
-                for c in cand:
-                    s2 = state.copy()
-                    s2.step(c, join_agents(s2, c))
-                    decode_nondelay(s2, lst)
-                    want.append((i, c, evaluate(inst, s2.plan()).objective("cmax")))
-            state.step(t, join_agents(state, t))
-        got = sorted((i, c, v) for (i, c), v in zip(d["pairs"], d["vals"], strict=True))
-        want.sort()
-        assert want
-        assert [(i, c) for i, c, _ in got] == [(i, c) for i, c, _ in want]
-        assert [v for *_, v in got] == pytest.approx([v for *_, v in want])
+        want = _oracle_values(inst, d["order"], [lst])
+        _assert_entry_values(d, want)
         r = regret_matrix(inst.n_tasks, d["order"], d["order_value"], d["pairs"], d["vals"])
         at = {(i, c): v for i, c, v in want}  # the policy's own task: its rule-completion regret
         for i, t in enumerate(d["order"]):
             row = [v for (j, _), v in at.items() if j == i]
             if row:
                 assert r[i, t] == pytest.approx(100.0 * (at[(i, t)] - min(row)) / d["value"])
+
+
+def test_a_regret_run_with_several_lists_averages_the_completions_of_each(tmp_path) -> None:
+    """``--teacher regret-nd --regret-lists 3``: the states are the --init policy's greedy
+    plan's; every candidate at a branching step, the policy's own task included, has the mean
+    of three completions (numpy MDP, computed here), along the greedy order and along the
+    orders of the policy's first two non-delay samples at ``regret_list_temp``."""
+    from matap.learned.rollout import construct
+    from matap.learned.train import load_model
+
+    init = _regret_init(tmp_path)
+    train(_regret_cfg(init, 4, instances=2, regret_lists=3, regret_list_temp=0.5,
+                      regret_loss="expected"),
+          tmp_path / "run", progress=False, log=lambda *_: None)
+    assert (tmp_path / "run" / "last.pt").is_file()
+    net = load_model(init)[0]
+    for d in _entries(tmp_path / "run"):
+        inst = _instance(d["seed"], 4)
+        env = construct(net, [inst], nondelay=True)
+        assert d["order"] == [t for t, _ in env.actions(0)]
+        senv = construct(net, [inst], nondelay=True, greedy=False, repeat=2, key_offset=1,
+                         temperature=0.5)
+        lists = [d["order"]] + [[t for t, _ in senv.actions(b)] for b in range(2)]
+        _assert_entry_values(d, _oracle_values(inst, d["order"], lists))
+        assert d["order_value"] == pytest.approx(d["value"])

@@ -200,6 +200,10 @@ def test_train_cli_runs_and_rejects_bad_flags(tmp_path, capsys) -> None:
     from matap.learned.train import REGRET_TEACHERS
 
     assert CLI_REGRET == REGRET_TEACHERS
+    from matap.commands.train import POLICY_TEACHERS as CLI_POLICY
+    from matap.learned.train import POLICY_TEACHERS
+
+    assert CLI_POLICY == POLICY_TEACHERS
     from matap.commands.train import MAX_TRAIN_SEEDS as CLI_MAX
     from matap.learned.train import MAX_TRAIN_SEEDS
 

@@ -13,6 +13,8 @@ TEACHERS = ("rule", "rules", "rules+ls", "ls", "best+ls", "best-nd", "sample-nd"
             "lookahead-nd", "regret-nd", "regret-pilot", "regret-rule")
 #: ``matap.learned.train.REGRET_TEACHERS`` (likewise)
 REGRET_TEACHERS = ("regret-nd", "regret-pilot", "regret-rule")
+#: ``matap.learned.train.POLICY_TEACHERS`` (likewise): the teachers that need ``--init``
+POLICY_TEACHERS = ("sample-nd", "lookahead-nd", "regret-nd", "regret-rule")
 #: ``matap.learned.train.REGRET_LOSSES`` (likewise; checked in the same test)
 REGRET_LOSSES = ("soft", "expected")
 #: ``matap.learned.train.MAX_TRAIN_SEEDS`` (likewise)
@@ -112,6 +114,13 @@ def add_arguments(p) -> None:
     p.add_argument("--regret-loss", default="soft",
                    help="regret-nd, regret-pilot: soft (cross-entropy against the soft targets, default) or "
                         "expected (the expected regret of the step's task distribution)")
+    p.add_argument("--regret-lists", type=int, default=1,
+                   help="regret-nd: value each candidate by the mean of K completions, by the "
+                        "greedy order and by K - 1 non-delay samples of the --init policy "
+                        "(default 1: the greedy order alone)")
+    p.add_argument("--regret-list-temp", type=float, default=0.3,
+                   help="regret-nd with --regret-lists above 1: the samples' temperature "
+                        "(default 0.3)")
     p.add_argument("--teacher-workers", type=int, default=1,
                    help="processes computing the teacher data and its improvement (one thread "
                         "each, on the CPU; the same entries for any number; default 1)")
@@ -275,6 +284,11 @@ def run(args) -> int:
     if regret_flags and args.teacher not in REGRET_TEACHERS:
         raise MatapInputError("--regret-temp/--regret-loss: need --teacher regret-nd or "
                               "regret-pilot")
+    positive_float("--regret-list-temp", args.regret_list_temp)
+    if not 1 <= args.regret_lists <= 64:
+        raise MatapInputError(f"--regret-lists: must be in 1 .. 64, got {args.regret_lists}")
+    if (args.regret_lists != 1 or args.regret_list_temp != 0.3) and args.teacher != "regret-nd":
+        raise MatapInputError("--regret-lists/--regret-list-temp: need --teacher regret-nd")
     if args.teacher in REGRET_TEACHERS and (args.improve_passes or args.keep_sets):
         raise MatapInputError(f"--teacher {args.teacher}: takes neither --improve-passes nor "
                               "--keep-sets (its regrets are those of the teacher's own order)")
@@ -346,7 +360,7 @@ def run(args) -> int:
     if args.teacher == "regret-pilot" and not (args.nondelay and args.follow):
         raise MatapInputError("--teacher regret-pilot: needs --nondelay --follow (its values "
                               "are those of pilot's own non-delay order)")
-    if args.teacher in ("sample-nd", "lookahead-nd", "regret-nd", "regret-rule") and not (
+    if args.teacher in POLICY_TEACHERS and not (
             args.nondelay and args.follow and args.init):
         raise MatapInputError(f"--teacher {args.teacher}: needs --nondelay --follow --init CKPT")
     if args.focus > 0 and args.teacher != "lookahead-nd":
@@ -382,7 +396,8 @@ def run(args) -> int:
         pg_instances=args.pg_instances, pg_samples=args.pg_samples, pg_windows=args.pg_windows,
         keep_sets=args.keep_sets, improve_passes=args.improve_passes,
         teacher_workers=args.teacher_workers, regret_temp=args.regret_temp,
-        regret_loss=args.regret_loss, mix_teacher=[str(m) for m in args.mix_teacher],
+        regret_loss=args.regret_loss, regret_lists=args.regret_lists,
+        regret_list_temp=args.regret_list_temp, mix_teacher=[str(m) for m in args.mix_teacher],
     )
     command = getattr(args, "stage_command", None) or (
         ["matap", *sys.argv[1:]] if sys.argv[0].endswith(("matap", "__main__.py"))
