@@ -329,35 +329,44 @@ def regret_teacher(model: PolicyNet, seeds: list[int], cfg: TrainConfig,
     instance."""
     from tqdm import tqdm
 
-    from .keep import one_task_deviations, replay_order
+    from .keep import one_task_deviations
 
     model.eval()
     for s in tqdm(seeds, desc="teacher", disable=not progress):
         inst = make_instances([s], cfg.tickets, cfg.agents, cfg.profile)[0]
         env = construct(model, [inst], nondelay=True)
         order = [t for t, _ in env.actions(0)]
-        by = None
+        lists: list = [None]  # the completing lists (None: the order itself)
         if cfg.teacher == "regret-rule":  # the rule completes (pilot's values)
             from matap.heuristics.pilot import DEFAULT_RULE
             from matap.heuristics.rules import priority_order
 
-            by = [int(t) for t in priority_order(inst, DEFAULT_RULE[cfg.objective])[0]]
-        if cfg.teacher == "regret-nd" and cfg.regret_lists > 1:
-            senv = construct(model, [inst], nondelay=True, greedy=False,
-                             repeat=cfg.regret_lists - 1, key_offset=1,
-                             temperature=cfg.regret_list_temp)
-            lists = [order] + [[t for t, _ in senv.actions(b)] for b in range(senv.B)]
-            runs = [one_task_deviations(inst, order, cfg.objective, by=q) for q in lists]
-            value, pairs = replay_order(inst, order, cfg.objective)[1], runs[0][1]
+            lists = [[int(t) for t in priority_order(inst, DEFAULT_RULE[cfg.objective])[0]]]
+        elif cfg.regret_lists > 1:
+            lists = completion_lists(model, inst, order, cfg.regret_lists, cfg.regret_list_temp)
+        runs = [one_task_deviations(inst, order, cfg.objective, by=q) for q in lists]
+        value, pairs, vals, _ = runs[0]  # the same value and pairs for every list
+        if len(runs) > 1:
             vals = torch.stack([r[2] for r in runs]).mean(0)
-        else:
-            value, pairs, vals, _ = one_task_deviations(inst, order, cfg.objective, by=by)
         plan = env.plans()[0]
         yield {"seed": s, "fcfs": fcfs_value(inst, cfg.objective),
                "value": evaluate(inst, plan).objective(cfg.objective),
                "sequences": [list(map(int, q)) for q in plan.sequences], "order": order,
                "pairs": [[int(i), int(c)] for i, c in pairs],
                "vals": [float(x) for x in vals.tolist()], "order_value": value}
+
+
+def completion_lists(model: PolicyNet, inst: Instance, order: list[int], k: int,
+                     temperature: float) -> list[list[int]]:
+    """``order`` (the policy's greedy order) and the construction orders of ``model``'s first
+    ``k`` - 1 non-delay samples of ``inst`` at ``temperature`` (keys 1 .. k - 1 of
+    :func:`~.rollout.construct`: a function of the instance and ``k``): the priority lists of
+    ``regret-nd --regret-lists k`` and of ``bench/studies/regret_noise.py``."""
+    if k <= 1:
+        return [order]
+    env = construct(model, [inst], nondelay=True, greedy=False, repeat=k - 1, key_offset=1,
+                    temperature=temperature)
+    return [order] + [[t for t, _ in env.actions(b)] for b in range(env.B)]
 
 
 def pilot_regret_teacher(seeds: list[int], cfg: TrainConfig, progress: bool = False):

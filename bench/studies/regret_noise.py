@@ -50,7 +50,7 @@ def step_matrices(checkpoint: str | None, n: int, lists: int, temperature: float
     from matap.learned.inference import default_checkpoint
     from matap.learned.keep import one_task_deviations
     from matap.learned.rollout import construct
-    from matap.learned.train import load_model
+    from matap.learned.train import completion_lists, load_model
 
     model = load_model(checkpoint or default_checkpoint("cmax", nondelay=True))[0]
     out = []
@@ -59,9 +59,7 @@ def step_matrices(checkpoint: str | None, n: int, lists: int, temperature: float
             inst = generate(tickets, agents=dict(agents), seed=s)
             env = construct(model, [inst], nondelay=True)
             order = [t for t, _ in env.actions(0)]
-            senv = construct(model, [inst], nondelay=True, greedy=False, repeat=lists - 1,
-                             key_offset=1, temperature=temperature)
-            orders = [order] + [[t for t, _ in senv.actions(b)] for b in range(lists - 1)]
+            orders = completion_lists(model, inst, order, lists, temperature)
             vals = []
             for q in orders:  # by=q: the own task of every branching step is valued too
                 _, pairs, v, _ = one_task_deviations(inst, order, "cmax", by=q)

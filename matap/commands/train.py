@@ -105,14 +105,16 @@ def add_arguments(p) -> None:
                         "--nondelay --follow; cached in the run folder's improved.jsonl; "
                         "default 0: none)")
     p.add_argument("--regret-temp", type=float, default=0.5,
-                   help="regret-nd, regret-pilot: temperature of the soft targets softmax(-regret / T), the "
+                   help="regret-nd, regret-pilot, regret-rule: temperature of the soft targets "
+                        "softmax(-regret / T), the "
                         "regret in points of percent of the plan's value (default 0.5)")
     p.add_argument("--mix-teacher", action="append", default=[], metavar="RUN",
                    help="also train on the teacher data of the finished run folder RUN (its "
                         "instances from its own --tickets/--agents/--profile; same --objective, "
                         "--teacher, --nondelay and --follow); may be given more than once")
     p.add_argument("--regret-loss", default="soft",
-                   help="regret-nd, regret-pilot: soft (cross-entropy against the soft targets, default) or "
+                   help="regret-nd, regret-pilot, regret-rule: soft (cross-entropy against the soft "
+                        "targets, default) or "
                         "expected (the expected regret of the step's task distribution)")
     p.add_argument("--regret-lists", type=int, default=1,
                    help="regret-nd: value each candidate by the mean of K completions, by the "
@@ -282,8 +284,8 @@ def run(args) -> int:
                               f"got {args.regret_loss!r}")
     regret_flags = args.regret_temp != 0.5 or args.regret_loss != "soft"
     if regret_flags and args.teacher not in REGRET_TEACHERS:
-        raise MatapInputError("--regret-temp/--regret-loss: need --teacher regret-nd or "
-                              "regret-pilot")
+        raise MatapInputError("--regret-temp/--regret-loss: need --teacher "
+                              + ", ".join(REGRET_TEACHERS))
     positive_float("--regret-list-temp", args.regret_list_temp)
     if not 1 <= args.regret_lists <= 64:
         raise MatapInputError(f"--regret-lists: must be in 1 .. 64, got {args.regret_lists}")
